@@ -1,0 +1,25 @@
+# Two entry points for a fresh machine; each sets itself up (virtual env + installs).
+#   make test   - the test suite (what CI runs)
+#   make demo   - the end-to-end smoke pipeline on the embedded defaults
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+$(STAMP): setup.py requirements-cpu.txt
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-cpu.txt
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+.PHONY: install test demo bench
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+demo: $(STAMP)
+	$(PY) demo.py
+
+bench: $(STAMP)
+	$(PY) bench/env_throughput.py --robot g1 --num-envs 512 --threads 2

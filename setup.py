@@ -1,0 +1,24 @@
+"""VB-Com: vision-blind composite humanoid locomotion, reimplemented on MuJoCo and rsl-rl."""
+from setuptools import find_packages, setup
+
+setup(
+    name="vbcom",
+    version="0.1.0",
+    description="VB-Com: vision-blind composite humanoid locomotion (MuJoCo + rsl-rl)",
+    packages=find_packages(include=["vbcom", "vbcom.*", "envs", "envs.*", "robots", "robots.*"]),
+    python_requires=">=3.10",
+    # torch's range is open for GPU users; CPU machines pin it first via requirements-cpu.txt.
+    install_requires=[
+        "torch>=2.4",
+        "rsl-rl-lib>=5.0,<6",
+        "mujoco>=4.0,<5",
+        "gymnasium>=1.0",
+        "numpy>=1.26",
+        "pyyaml>=6",
+        "tensorboard>=2.14",
+        "matplotlib>=3.8",
+        "tqdm>=4.66",
+        "imageio>=2.34",
+    ],
+    extras_require={"test": ["pytest>=8"], "export": ["onnx>=1.16"]},
+)
