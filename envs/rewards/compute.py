@@ -1,0 +1,78 @@
+"""Weighted sum of the reward terms: total = sum_i weight_i * dt * term_i (legged_gym's dt scaling).
+
+Multiplying by the policy dt makes a weight a rate per second: the return over an episode of fixed
+duration does not change with the control frequency. Terms with weight 0 are not evaluated at all.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping
+
+import torch
+
+from envs.rewards.inputs import RewardInputs
+from envs.rewards.params import RewardParamsCfg
+from envs.rewards.terms import REWARDS
+
+__all__ = ["RewardComputer", "RewardParamsCfg", "compute_rewards"]
+
+
+def _active_weights(weights: Mapping[str, float]) -> dict[str, float]:
+    """Check names and values; keep the non-zero weights, in the order given."""
+    unknown = sorted(set(weights) - set(REWARDS))
+    if unknown:
+        hints = "".join(f" ('{u}': did you mean '{c[0]}'?)" for u in unknown
+                        if (c := difflib.get_close_matches(u, list(REWARDS), n=1)))
+        raise ValueError(f"unknown reward term(s) {unknown}{hints}; valid names: {sorted(REWARDS)}")
+    active = {}
+    for name, weight in weights.items():
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
+            raise ValueError(f"reward weight '{name}' must be a finite number, got {weight!r}")
+        if weight != 0.0:
+            active[name] = float(weight)
+    return active
+
+
+def compute_rewards(s: RewardInputs, weights: Mapping[str, float], dt: float
+                    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """One-off form of `RewardComputer(weights, dt, s.params).compute(s)`."""
+    return RewardComputer(weights, dt, s.params).compute(s)
+
+
+class RewardComputer:
+    """Validated once at construction (names, weights, dt); `compute` is then cheap every step."""
+
+    def __init__(self, weights: Mapping[str, float], dt: float, params: RewardParamsCfg | None = None,
+                 validate_inputs: bool = True):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"reward dt must be the policy step in seconds (> 0), got {dt!r}")
+        if params is not None and not isinstance(params, RewardParamsCfg):
+            raise TypeError(f"params must be a RewardParamsCfg, got {type(params).__name__}")
+        self.dt = float(dt)
+        self.params = params if params is not None else RewardParamsCfg()
+        self.weights = _active_weights(weights)
+        # weight * dt folded once; this is the factor each unscaled term is multiplied by
+        self.scales = {name: w * self.dt for name, w in self.weights.items()}
+        self.validate_inputs = validate_inputs
+
+    @property
+    def names(self) -> list[str]:
+        """The evaluated (non-zero weight) terms, in configuration order."""
+        return list(self.scales)
+
+    def compute(self, s: RewardInputs) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """-> (total (N,), {name: weight * dt * term (N,)}) for the env's per-term episode sums.
+
+        The terms read this computer's `params`, whatever `s.params` holds."""
+        if s.params is not self.params:
+            s = s.with_params(self.params)
+        if self.validate_inputs:
+            s.validate()
+        total = torch.zeros_like(s.base_height)
+        per_term = {}
+        for name, scale in self.scales.items():
+            value = REWARDS[name](s) * scale
+            per_term[name] = value
+            total = total + value
+        return total, per_term

@@ -1,0 +1,61 @@
+"""Reward parameters that are not weights: thresholds and soft-limit factors (embedded in the env config).
+
+The weights live with the robot (`RobotCfg.reward_weights`, the paper's per-robot column); these numbers
+are the same for every robot and shape what a term measures, so they get their own small dataclass.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass
+class RewardParamsCfg:
+    # collision: a non-foot C_l^e body counts as colliding above this net contact force (N); paper: 0.1
+    collision_force_threshold: float = 0.1
+    # feet_air_time: air time (s) a step must exceed to be rewarded (legged_gym, paper: 0.5)
+    air_time_target: float = 0.5
+    # feet_air_time: no air-time reward while the speed command v_c is below this (m/s; legged_gym: 0.1)
+    air_time_min_command: float = 0.1
+    # a foot is in contact when the vertical contact force exceeds this (N; legged_gym: 1.0), see FeetAirTime
+    feet_contact_force_threshold: float = 1.0
+    # feet_stumble: a foot stumbles when |f_xy| > ratio * |f_z| (paper: 3)
+    stumble_force_ratio: float = 3.0
+    # tracking_goal_vel divides by max(v_c, floor) (m/s): bounded near v_c = 0, exact for v_c >= floor
+    goal_vel_command_floor: float = 0.1
+    # soft joint-position limits: the middle `factor` of the hard range (legged_gym humanoids: 0.9)
+    soft_joint_pos_limit_factor: float = 0.9
+    # soft joint-speed limits: factor * hard limit (legged_gym: 1.0)
+    soft_joint_vel_limit_factor: float = 1.0
+    # soft torque limits: factor * actuator limit; below 1 because MuJoCo clips torques at the hard limit,
+    # so at 1.0 the torque_limits term could never fire
+    soft_torque_limit_factor: float = 0.9
+
+    def __post_init__(self) -> None:
+        for name in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor", "soft_torque_limit_factor"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ValueError(f"RewardParamsCfg.{name} must be in (0, 1], got {value}")
+        for name in ("collision_force_threshold", "feet_contact_force_threshold", "stumble_force_ratio",
+                     "air_time_target", "air_time_min_command"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"RewardParamsCfg.{name} must be >= 0, got {getattr(self, name)}")
+        if self.goal_vel_command_floor <= 0.0:
+            raise ValueError(f"RewardParamsCfg.goal_vel_command_floor must be > 0, got {self.goal_vel_command_floor}")
+
+
+def soft_joint_pos_limits(hard: torch.Tensor, factor: float) -> torch.Tensor:
+    """(A, 2) [min, max] -> the middle `factor` of each range, centred on the range's midpoint."""
+    if hard.ndim != 2 or hard.shape[1] != 2:
+        raise ValueError(f"joint position limits must have shape (A, 2), got {tuple(hard.shape)}")
+    mid = hard.mean(dim=1)
+    half = 0.5 * (hard[:, 1] - hard[:, 0]) * factor
+    return torch.stack([mid - half, mid + half], dim=1)
+
+
+def soft_limits(hard: torch.Tensor, factor: float) -> torch.Tensor:
+    """Symmetric magnitude limits (joint speed, torque), shape (A,): factor * hard."""
+    if hard.ndim != 1:
+        raise ValueError(f"magnitude limits must have shape (A,), got {tuple(hard.shape)}")
+    return hard * factor
