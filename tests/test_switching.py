@@ -1,0 +1,96 @@
+"""The switching rule on scripted estimate sequences; expected choices worked out by hand in the comments."""
+import pytest
+import torch
+
+from robots.configclass import ConfigError, from_dict
+from vbcom.switching import SwitchCfg, SwitchRule
+
+V, B = True, False
+
+
+def _run(rule, gv, gb, speed=None):
+    speed = speed or [0.0] * len(gv)
+    out = []
+    for a, b, s in zip(gv, gb, speed):
+        out.append(bool(rule(torch.tensor([a]), torch.tensor([b]), torch.tensor([s]))[0]))
+    return out
+
+
+# 10 calm steps (G_v 10, G_b 9), a collision at step 10 (G_v 6, G_b 5), calm again from step 11.
+GV = [10.0] * 10 + [6.0] + [10.0] * 9
+GB = [9.0] * 10 + [5.0] + [9.0] * 9
+
+
+def test_sharp_drop_switches_to_blind_holds_for_period_and_recovers():
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    choice = _run(rule, GV, GB)
+    # step 10: smoothed G_v = (4*10 + 6)/5 = 9.2 > G_b = 5, but G_th = mean(9,9,9,9,9) - 0.5 = 8.5 > 5 -> blind.
+    # steps 11, 12: the rule wants vision again (G_th = 8.2 - 0.5 = 7.7 < 9 < 9.2) but the switch holds 3 steps.
+    # step 13: 3 steps since the switch -> vision.
+    assert choice == [V] * 10 + [B, B, B] + [V] * 7
+
+
+def test_longer_period_holds_longer():
+    rule = SwitchRule(1, window=5, alpha=0.5, period=6, max_joint_speed=10.0)
+    assert _run(rule, GV, GB) == [V] * 10 + [B] * 6 + [V] * 4
+
+
+def test_joint_speed_guard_blocks_the_switch():
+    # the drop lasts two steps (10, 11); the joints are fast at step 10 only.
+    gv = [10.0] * 10 + [6.0, 6.0] + [10.0] * 8
+    gb = [9.0] * 10 + [5.0, 5.0] + [9.0] * 8
+    speed = [0.0] * 10 + [20.0] + [0.0] * 9
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    # step 10 is blocked (20 > 10 rad/s). step 11: smoothed G_v = (3*10+6+6)/5 = 8.4 > 5,
+    # G_th = mean(9,9,9,9,5) - 0.5 = 7.7 > 5 -> blind; holds for steps 11..13. step 14: G_v window
+    # (6,6,10,10,10) -> 8.4 < 9 -> still blind. step 15: (6,10,10,10,10) -> 9.2 > 9 > G_th =
+    # mean(5,5,9,9,9) - 0.5 = 6.9 -> vision.
+    assert _run(rule, gv, gb, speed) == [V] * 11 + [B] * 4 + [V] * 5
+
+
+def test_without_threshold_only_the_comparison_decides():
+    gv = [10.0] * 10 + [6.0] + [10.0] * 4 + [10.0] * 5
+    gb = [9.0] * 10 + [5.0] + [9.0] * 4 + [11.0] * 5
+    rule = SwitchRule(1, window=5, alpha=None, period=3, max_joint_speed=10.0)
+    # step 10: 9.2 > 5 -> still vision (the threshold variant would switch here).
+    # step 15: G_b = 11 > smoothed G_v = 10 -> blind; it stays blind while G_b > G_v.
+    assert _run(rule, gv, gb) == [V] * 15 + [B] * 5
+    with_th = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    assert _run(with_th, gv, gb)[10] is B
+
+
+def test_smoothing_ignores_a_single_abnormal_vision_estimate():
+    # G_v spikes low for one step (to 5); smoothed (4*10+5)/5 = 9 is still > G_b = 8.8 > G_th = 8.3 -> vision.
+    gv = [10.0] * 6 + [5.0] + [10.0] * 3
+    gb = [8.8] * 10
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    assert _run(rule, gv, gb) == [V] * 10
+
+
+def test_batched_robots_are_independent_and_reset_clears_windows():
+    rule = SwitchRule(2, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    for a, b in zip(GV[:11], GB[:11]):
+        out = rule(torch.tensor([a, 10.0]), torch.tensor([b, 9.0]), torch.zeros(2))
+    assert out.tolist() == [B, V]
+    d = rule.diagnostics()
+    assert torch.allclose(d["g_v_smooth"], torch.tensor([9.2, 10.0]))
+    assert torch.allclose(d["g_th"], torch.tensor([8.5, 8.5]))
+    rule.reset(torch.tensor([0]))
+    assert rule.use_vision.tolist() == [V, V] and rule.count.tolist() == [0, 11]
+    # after the reset robot 0 has no history: G_th = its own G_b - 0.5, so (G_v 6, G_b 5) -> vision
+    out = rule(torch.tensor([6.0, 10.0]), torch.tensor([5.0, 9.0]), torch.zeros(2))
+    assert out.tolist() == [V, V]
+
+
+def test_rule_is_scriptable_with_the_same_choices():
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0))
+    assert _run(scripted, GV, GB) == _run(rule, GV, GB)
+
+
+def test_cfg_validation():
+    with pytest.raises(ConfigError, match="period"):
+        from_dict(SwitchCfg, {"period": 0})
+    with pytest.raises(ConfigError, match="max_joint_speed"):
+        from_dict(SwitchCfg, {"max_joint_speed": -1.0})
+    assert from_dict(SwitchCfg, {"alpha": None}).alpha is None

@@ -1,0 +1,115 @@
+"""The VB-Com switching rule (paper, "Policy Switch") as a small batched, TorchScript-able torch module.
+
+Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot:
+- smoothed G_v = mean of the last `window` G_v, this step included (fewer right after a reset);
+- G_th = mean of the `window` G_b *before* this step, minus alpha (right after a reset: this step's G_b);
+  so the threshold fires when G_b falls more than alpha below its recent average;
+- wanted = vision if smoothed G_v > G_b > G_th (without a threshold, alpha None: smoothed G_v > G_b),
+  otherwise blind;
+- the chosen policy only changes to `wanted` when the last switch is at least `period` steps old (a switch
+  at step s holds for steps s .. s+period-1) and the largest joint speed is at most `max_joint_speed`.
+Every episode starts with the vision policy, free to switch at once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Optional
+
+import torch
+from torch import nn
+
+
+@dataclass
+class SwitchCfg:
+    window: int = 5  # steps, G_v smoothing window and G_th averaging window (the paper's 5)
+    alpha: Optional[float] = 0.5  # G_th = mean(G_b over the window) - alpha; null = no threshold (ablation)
+    period: Optional[int] = None  # steps a switch holds; null = the estimator's T from the checkpoint (50)
+    # rad/s: no switch while max_j |qd_j| exceeds this. Calibrated as the 99th percentile of the per-step
+    # largest joint speed of the vision policy on the evaluation terrains (`play.py --calibrate-guard`).
+    max_joint_speed: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.window < 1:
+            raise ValueError(f"window must be >= 1 step, got {self.window}")
+        if self.period is not None and self.period < 1:
+            raise ValueError(f"period must be >= 1 step (or null for the checkpoint's T), got {self.period}")
+        if self.alpha is not None and self.alpha < 0:
+            raise ValueError(f"alpha must be >= 0 or null (no threshold), got {self.alpha}")
+        if self.max_joint_speed <= 0:
+            raise ValueError(f"max_joint_speed must be > 0 rad/s, got {self.max_joint_speed}")
+
+
+class SwitchRule(nn.Module):
+    """Stateful batched rule: `forward(g_v, g_b, joint_speed) -> use_vision (N,) bool`."""
+
+    def __init__(self, num_envs: int, window: int = 5, alpha: Optional[float] = 0.5, period: int = 50,
+                 max_joint_speed: float = 10.0):
+        super().__init__()
+        if period < 1 or window < 1:
+            raise ValueError(f"period and window must be >= 1, got period={period}, window={window}")
+        self.window = int(window)
+        self.use_threshold = alpha is not None
+        self.alpha = float(alpha) if alpha is not None else 0.0
+        self.period = int(period)
+        self.max_joint_speed = float(max_joint_speed)
+        n = int(num_envs)
+        self.register_buffer("gv_hist", torch.zeros(n, self.window))  # oldest first
+        self.register_buffer("gb_hist", torch.zeros(n, self.window))
+        self.register_buffer("count", torch.zeros(n, dtype=torch.long))  # valid entries in the windows
+        self.register_buffer("since_switch", torch.full((n,), self.period, dtype=torch.long))
+        self.register_buffer("use_vision", torch.ones(n, dtype=torch.bool))
+        # per-step diagnostics (the last step's values)
+        self.register_buffer("g_v", torch.zeros(n))
+        self.register_buffer("g_b", torch.zeros(n))
+        self.register_buffer("g_v_smooth", torch.zeros(n))
+        self.register_buffer("g_th", torch.zeros(n))
+        self.register_buffer("switched", torch.zeros(n, dtype=torch.bool))
+
+    @torch.jit.export
+    def reset(self, env_ids: Optional[torch.Tensor] = None) -> None:
+        """Clear the windows of `env_ids` (all when None): vision, free to switch at once."""
+        if env_ids is None:
+            env_ids = torch.arange(self.count.shape[0], device=self.count.device)
+        self.gv_hist[env_ids] = 0.0
+        self.gb_hist[env_ids] = 0.0
+        self.count[env_ids] = 0
+        self.since_switch[env_ids] = self.period
+        self.use_vision[env_ids] = True
+        self.switched[env_ids] = False
+
+    def forward(self, g_v: torch.Tensor, g_b: torch.Tensor, joint_speed: torch.Tensor) -> torch.Tensor:
+        w = self.window
+        slots = torch.arange(w, device=g_v.device).unsqueeze(0)  # slot w-1 is the newest
+        # threshold from the G_b window before this step
+        n_prev = self.count.clamp(max=w).unsqueeze(1)
+        prev_valid = (slots >= w - n_prev).to(g_b.dtype)
+        prev_sum = (self.gb_hist * prev_valid).sum(1)
+        prev_mean = torch.where(n_prev.squeeze(1) > 0, prev_sum / n_prev.squeeze(1).clamp(min=1).to(g_b.dtype), g_b)
+        g_th = prev_mean - self.alpha
+        # push this step
+        self.gv_hist.copy_(torch.cat([self.gv_hist[:, 1:], g_v.unsqueeze(1)], dim=1))
+        self.gb_hist.copy_(torch.cat([self.gb_hist[:, 1:], g_b.unsqueeze(1)], dim=1))
+        self.count.add_(1)
+        n_now = self.count.clamp(max=w).unsqueeze(1)
+        now_valid = (slots >= w - n_now).to(g_v.dtype)
+        g_v_smooth = (self.gv_hist * now_valid).sum(1) / n_now.squeeze(1).to(g_v.dtype)
+        wanted = g_v_smooth > g_b
+        if self.use_threshold:
+            wanted = wanted & (g_b > g_th)
+        self.since_switch.add_(1)
+        can_switch = (self.since_switch > self.period) & (joint_speed <= self.max_joint_speed)
+        switch = can_switch & (wanted != self.use_vision)
+        self.use_vision.copy_(torch.where(switch, wanted, self.use_vision))
+        self.since_switch.copy_(torch.where(switch, torch.ones_like(self.since_switch), self.since_switch))
+        self.g_v.copy_(g_v)
+        self.g_b.copy_(g_b)
+        self.g_v_smooth.copy_(g_v_smooth)
+        self.g_th.copy_(g_th if self.use_threshold else torch.full_like(g_th, float("-inf")))
+        self.switched.copy_(switch)
+        return self.use_vision.clone()
+
+    @torch.jit.export
+    def diagnostics(self) -> Dict[str, torch.Tensor]:
+        """This step's G_v, G_b, smoothed G_v, G_th (-inf without threshold), choice and switch flags."""
+        return {"g_v": self.g_v.clone(), "g_b": self.g_b.clone(), "g_v_smooth": self.g_v_smooth.clone(),
+                "g_th": self.g_th.clone(), "use_vision": self.use_vision.clone(), "switched": self.switched.clone()}
