@@ -1,0 +1,171 @@
+"""`SimBackend`: the narrow interface between the environment and whatever steps the physics.
+
+The environment (observations, rewards, terrain, resets) talks to the simulator only through this
+class, so a GPU backend (MuJoCo Warp) can replace the CPU batch without touching those layers.
+
+Array conventions (every backend):
+- All arrays are numpy, float64, with the batch first: `(num_envs, ...)`.
+- State arrays `qpos, qvel, ctrl, mocap_pos, mocap_quat` are writable *live views*: a write is the
+  simulation's state at its next `step`. Writing `qpos`/`qvel` directly does not refresh the derived
+  outputs; use `reset` for that.
+- Outputs `xpos, xquat, site_xpos, sensordata, actuator_force` (and any name passed to `output`) are
+  read-only arrays that the backend *overwrites in place* after every `step`/`reset`. Keep a reference
+  and read it after each call; `.copy()` it when a value must survive the next call (for example the
+  pre-reset state the velocity estimator needs).
+- After `step(nstep)`: positions and velocities (`qpos`, `qvel`, `xpos`, `xquat`, `site_xpos`, position-
+  and velocity-stage sensors) describe the new state. Acceleration-stage quantities (contact-force
+  sensors, `actuator_force`) are the ones that acted during the last substep, as in legged_gym.
+"""
+from __future__ import annotations
+
+import abc
+
+import mujoco
+import numpy as np
+
+# MjData outputs every backend refreshes after each call; the env reads these.
+DEFAULT_OUTPUTS = ("xpos", "xquat", "site_xpos", "sensordata", "actuator_force")
+
+
+class SimBackend(abc.ABC):
+    """A batch of `num_envs` simulations of one compiled MjModel."""
+
+    # -- sizes and the host model ------------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def num_envs(self) -> int:
+        """Number of simulations in the batch."""
+
+    @property
+    @abc.abstractmethod
+    def model(self) -> mujoco.MjModel:
+        """The host MjModel, for names, ids and sizes (per-simulation fields live in the backend)."""
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def nu(self) -> int:
+        return self.model.nu
+
+    # -- state: writable live views ----------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def qpos(self) -> np.ndarray:
+        """(N, nq) generalised positions (live, writable)."""
+
+    @property
+    @abc.abstractmethod
+    def qvel(self) -> np.ndarray:
+        """(N, nv) generalised velocities (live, writable)."""
+
+    @property
+    @abc.abstractmethod
+    def ctrl(self) -> np.ndarray:
+        """(N, nu) actuator controls: position targets for position actuators (live, writable)."""
+
+    @property
+    @abc.abstractmethod
+    def mocap_pos(self) -> np.ndarray:
+        """(N, nmocap, 3) mocap body positions (live, writable)."""
+
+    @property
+    @abc.abstractmethod
+    def mocap_quat(self) -> np.ndarray:
+        """(N, nmocap, 4) mocap body orientations, (w, x, y, z) (live, writable)."""
+
+    # -- outputs: read-only, refreshed in place after every call ------------------------------------
+    @abc.abstractmethod
+    def output(self, name: str) -> np.ndarray:
+        """(N, ...) read-only MjData output `name`, refreshed after each step/reset.
+
+        Names outside DEFAULT_OUTPUTS must be requested before the first `step` (binding later is
+        allowed, but the array holds zeros until the next call).
+        """
+
+    @property
+    def xpos(self) -> np.ndarray:
+        """(N, nbody, 3) body frame positions (world)."""
+        return self.output("xpos")
+
+    @property
+    def xquat(self) -> np.ndarray:
+        """(N, nbody, 4) body frame orientations (world, w x y z)."""
+        return self.output("xquat")
+
+    @property
+    def site_xpos(self) -> np.ndarray:
+        """(N, nsite, 3) site positions (world)."""
+        return self.output("site_xpos")
+
+    @property
+    def sensordata(self) -> np.ndarray:
+        """(N, nsensordata) all sensor values, laid out as model.sensor_adr / sensor_dim."""
+        return self.output("sensordata")
+
+    @property
+    def actuator_force(self) -> np.ndarray:
+        """(N, nu) actuator forces (joint torques for the robot's position actuators)."""
+        return self.output("actuator_force")
+
+    # -- stepping ---------------------------------------------------------------------------------
+    @abc.abstractmethod
+    def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Reset simulations `ids` to the model defaults, then write `qpos` (n, nq), `qvel` (n, nv)
+        and recompute their derived outputs. Other simulations are untouched. Controls, applied
+        forces and mocap bodies of the reset simulations return to the model's defaults."""
+
+    @abc.abstractmethod
+    def step(self, nstep: int = 1) -> None:
+        """Advance every simulation by `nstep` physics substeps with `ctrl` held.
+
+        Never raises for an unstable simulation: it is reported by `failed()` and the rest of the
+        batch has stepped normally."""
+
+    @abc.abstractmethod
+    def failed(self) -> np.ndarray:
+        """(N,) bool: simulations that went unstable in the last `step` (NaN/inf, MuJoCo warnings,
+        solver errors). Their state is not meaningful until the caller resets them."""
+
+    @abc.abstractmethod
+    def failure_messages(self) -> dict[int, str]:
+        """Message per failed simulation id of the last `step`."""
+
+    # -- per-simulation model fields (domain randomisation) ----------------------------------------
+    @abc.abstractmethod
+    def set_model_field(self, name: str, values: np.ndarray, ids: np.ndarray | None = None) -> None:
+        """Give MjModel field `name` per-simulation values: `values` is (N, ...) for all simulations,
+        or (len(ids), ...) for those in `ids`; its trailing shape is the model field's shape.
+        Derived constants (mj_setConst) follow when the field needs them."""
+
+    @abc.abstractmethod
+    def model_field(self, name: str) -> np.ndarray:
+        """(N, ...) read-only per-simulation values of MjModel field `name`."""
+
+    # -- rendering support ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def get_data(self, sim: int, data: mujoco.MjData | None = None) -> mujoco.MjData:
+        """An MjData holding simulation `sim`'s state and derived fields (for rendering)."""
+
+    @abc.abstractmethod
+    def get_model(self, sim: int, model: mujoco.MjModel | None = None) -> mujoco.MjModel:
+        """An MjModel with simulation `sim`'s per-simulation fields (for rendering)."""
+
+    # -- perturbations ----------------------------------------------------------------------------
+    def push(self, ids: np.ndarray, dvel: np.ndarray) -> None:
+        """Add `dvel` (n, 3) (world frame, m/s) to the linear velocity of the free base of sims `ids`.
+
+        The base's free joint must be the model's first joint (the robots/ contract: qvel[0:3] is the
+        base's world-frame linear velocity). The change acts from the next `step`."""
+        ids = np.asarray(ids)
+        dvel = np.asarray(dvel, dtype=np.float64)
+        if ids.ndim != 1 or dvel.shape != (ids.shape[0], 3):
+            raise ValueError(f"push: ids must be (n,) and dvel (n, 3); got {ids.shape} and {dvel.shape}")
+        if self.model.njnt == 0 or self.model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError("push: the model's first joint must be the base's free joint")
+        self.qvel[ids, 0:3] += dvel
