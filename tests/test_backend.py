@@ -189,7 +189,7 @@ def test_bad_input_errors(model):
     be = MujocoBatchBackend(model, 2, 1)
     with pytest.raises(ValueError, match="out of range"):
         be.reset(np.array([2]), np.zeros((1, model.nq)), np.zeros((1, model.nv)))
-    with pytest.raises(ValueError, match=r"qpos must be \(1, 16\)"):
+    with pytest.raises(ValueError, match=r"qpos must be \(1, 9\)"):
         be.reset(np.array([0]), np.zeros((1, 3)), np.zeros((1, model.nv)))
     with pytest.raises(ValueError, match="NaN"):
         be.reset(np.array([0]), np.full((1, model.nq), np.nan), np.zeros((1, model.nv)))
