@@ -201,3 +201,103 @@ def test_bad_input_errors(model):
         make_backend("warp", model, 2, 1)
     with pytest.raises(ValueError, match="num_threads"):
         MujocoBatchBackend(model, 2, 0)
+
+
+# -- domain randomisation -------------------------------------------------------------------------
+from envs.domain_rand import DomainRandomizer  # noqa: E402
+from envs.sim_config import DomainRandCfg  # noqa: E402
+
+KP, KV, BASE_MASS = 50.0, 2.0, 5.0  # the toy robot's actuators and pelvis
+
+
+def _randomized(model, cfg, seed=0, n=N):
+    be = MujocoBatchBackend(model, n, 1)
+    dr = DomainRandomizer(cfg, be, base_body="pelvis", policy_dt=0.02, seed=seed)
+    dr.apply_startup()
+    return be, dr
+
+
+def test_domain_rand_values_within_ranges(model):
+    cfg = DomainRandCfg(friction_range=(0.4, 0.9), added_mass_range=(-1.0, 2.0), base_com_shift_range=(-0.03, 0.03),
+                        motor_strength_range=(0.7, 1.3))
+    be, _ = _randomized(model, cfg, n=32)
+    pelvis = model.body("pelvis").id
+    fr = be.model_field("geom_friction")
+    assert ((fr[:, :, 0] >= 0.4) & (fr[:, :, 0] <= 0.9)).all()
+    assert (fr[:, :, 0] == fr[:, :1, 0]).all()  # one coefficient for every geom of a sim
+    np.testing.assert_array_equal(fr[:, :, 1:], np.broadcast_to(model.geom_friction[:, 1:], fr[:, :, 1:].shape))
+    assert np.unique(fr[:, 0, 0]).size == 32  # per sim, not one draw for all
+    mass = be.model_field("body_mass")[:, pelvis]
+    assert ((mass >= BASE_MASS - 1.0) & (mass <= BASE_MASS + 2.0)).all()
+    others = np.delete(np.arange(model.nbody), pelvis)
+    np.testing.assert_array_equal(be.model_field("body_mass")[:, others], np.tile(model.body_mass[others], (32, 1)))
+    shift = be.model_field("body_ipos")[:, pelvis] - model.body_ipos[pelvis]
+    assert (np.abs(shift) <= 0.03 + 1e-12).all() and np.abs(shift).max() > 0.01
+    gain, bias = be.model_field("actuator_gainprm"), be.model_field("actuator_biasprm")
+    scale = gain[:, :, 0] / KP
+    assert ((scale >= 0.7) & (scale <= 1.3)).all()
+    np.testing.assert_allclose(bias[:, :, 1], -gain[:, :, 0])  # still a position actuator: bias = -kp q
+    np.testing.assert_allclose(bias[:, :, 2], -KV * scale)  # kv scaled with kp
+
+
+def test_motor_strength_scales_the_applied_torque(model):
+    """From rest at q = 0 with target 0.1 rad, the first substep's torque is s * kp * 0.1 (no damping term)."""
+    be, dr = _randomized(model, DomainRandCfg(randomize_friction=False, randomize_base_mass=False,
+                                              randomize_base_com=False))
+    q = np.tile(model.qpos0, (N, 1))
+    be.reset(np.arange(N), q, np.zeros((N, model.nv)))
+    be.ctrl[:] = 0.1
+    be.step(1)
+    np.testing.assert_allclose(be.actuator_force, dr.motor_strength * KP * 0.1, rtol=1e-12)
+
+
+def test_domain_rand_seeded(model):
+    cfg = DomainRandCfg()
+    a, _ = _randomized(model, cfg, seed=5)
+    b, _ = _randomized(model, cfg, seed=5)
+    c, _ = _randomized(model, cfg, seed=6)
+    for name in ("geom_friction", "body_mass", "body_ipos", "actuator_gainprm"):
+        np.testing.assert_array_equal(a.model_field(name), b.model_field(name))
+    assert not np.array_equal(a.model_field("body_mass"), c.model_field("body_mass"))
+
+
+def test_domain_rand_disabled_leaves_model_values(model):
+    cfg = DomainRandCfg(randomize_friction=False, randomize_base_mass=False, randomize_base_com=False,
+                        randomize_motor_strength=False, push_robots=False)
+    be, dr = _randomized(model, cfg)
+    for name in ("geom_friction", "body_mass", "body_ipos", "actuator_gainprm", "actuator_biasprm"):
+        np.testing.assert_array_equal(be.model_field(name), np.broadcast_to(getattr(model, name), be.model_field(name).shape))
+    dr.on_reset(np.arange(N))
+    np.testing.assert_array_equal(be.model_field("actuator_gainprm")[:, :, 0], KP)
+    assert dr.maybe_push(dr.push_interval_steps) is None
+
+
+def test_motor_strength_redrawn_only_for_reset_ids(model):
+    be, dr = _randomized(model, DomainRandCfg())
+    before = be.model_field("actuator_gainprm")[:, :, 0].copy()
+    dr.on_reset(np.array([3, 1]))
+    after = be.model_field("actuator_gainprm")[:, :, 0]
+    changed = np.flatnonzero((after != before).any(axis=1))
+    assert changed.tolist() == [1, 3]
+    np.testing.assert_allclose(after, dr.motor_strength * KP)
+
+
+def test_pushes_on_the_interval_within_the_limit(model):
+    be, dr = _randomized(model, DomainRandCfg(push_interval_s=0.1, max_push_vel_xy=0.4))
+    assert dr.push_interval_steps == 5  # 0.1 s / 0.02 s
+    before = be.qvel.copy()
+    assert dr.maybe_push(0) is None and dr.maybe_push(4) is None
+    np.testing.assert_array_equal(be.qvel, before)
+    dv = dr.maybe_push(10)
+    assert dv.shape == (N, 3) and (np.abs(dv[:, :2]) <= 0.4).all() and (dv[:, 2] == 0).all()
+    np.testing.assert_allclose(be.qvel[:, :3], before[:, :3] + dv)
+
+
+def test_domain_rand_bad_config_errors(model):
+    with pytest.raises(ValueError, match="friction_range"):
+        DomainRandCfg(friction_range=(1.0, 0.5))
+    be = MujocoBatchBackend(model, 2, 1)
+    with pytest.raises(ValueError, match="non-positive"):
+        DomainRandomizer(DomainRandCfg(added_mass_range=(-6.0, 0.0)), be, "pelvis", 0.02, 0)
+    with pytest.raises(ValueError, match="base body 'torso' not in the model"):
+        DomainRandomizer(DomainRandCfg(), be, "torso", 0.02, 0)
