@@ -43,7 +43,7 @@ class Const(nn.Module):
 
 
 def _loaded(kind, robot="g1", period=50):
-    cfg = {"algorithm": {"return_estimator": {"period": period}},
+    cfg = {"train": {"estimators": {"switch_period": period}},
            "env": {"observations": {"scales": {"dof_vel": 0.05}}}}
     return SimpleNamespace(robot=robot, policy_type=kind, cfg=cfg, num_actions=A,
                            actor=Actor(kind == "vision"), return_estimator=Estimator())

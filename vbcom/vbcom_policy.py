@@ -111,28 +111,19 @@ def cfg_get(cfg: Any, dotted: str) -> Any:
     return node
 
 
-# Where the training layer stores the estimator period and the observation layout in the checkpoint cfg.
-PERIOD_KEYS = ("algorithm.return_estimator.period", "algorithm.switch_period", "return_estimator.period")
-OBS_KEYS = ("env.observations", "observations")
-
-
-def _first(cfg: Any, keys) -> Any:
-    for key in keys:
-        try:
-            return cfg_get(cfg, key)
-        except KeyError:
-            continue
-    raise KeyError(f"checkpoint config has none of {list(keys)}")
+# Where the training layer's resolved configuration (vbcom.config) keeps the estimator period and the
+# observation layout; the checkpoint carries that configuration (a dict or the typed ExperimentCfg).
+PERIOD_KEY = "train.estimators.switch_period"
+OBS_KEY = "env.observations"
 
 
 def checkpoint_period(loaded) -> int:
     """The return estimator's switch period T the checkpoint was trained with (steps)."""
-    return int(_first(loaded.cfg, PERIOD_KEYS))
+    return int(cfg_get(loaded.cfg, PERIOD_KEY))
 
 
 def joint_velocity_layout(loaded) -> tuple[tuple[int, int], float]:
     """(slice of qd in the proprio frame, its observation scale) from the checkpoint's observation config."""
-    obs = _first(loaded.cfg, OBS_KEYS)
-    scale = float(cfg_get(obs, "scales.dof_vel"))
+    scale = float(cfg_get(cfg_get(loaded.cfg, OBS_KEY), "scales.dof_vel"))
     a = int(loaded.num_actions) if hasattr(loaded, "num_actions") else len(loaded.robot.joint_names)
     return (3 + a, 3 + 2 * a), scale  # frame [c (3), q - q0 (A), qd (A), ...] (envs.observations.FrameLayout)
