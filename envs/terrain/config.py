@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 # The terrain types the registry in envs/terrain/tiles.py implements; kept here so that the configuration
 # can be validated without importing the generators.
 TERRAIN_TYPES = ("flat", "gap", "hurdle", "obstacle")
@@ -124,6 +126,7 @@ class TerrainCfg:
         if self.floor_thickness <= max(deepest, self.gap.depth.bounds(0.0)[1]):
             raise ValueError(f"floor_thickness ({self.floor_thickness}) must exceed the deepest gap ({deepest})")
         self._check_features_fit()
+        column_types(self)  # every type with a positive fraction must get a column
 
     @property
     def goal_spacing(self) -> float:
@@ -173,3 +176,20 @@ def check_proportions(proportions: dict[str, float]) -> None:
         raise ValueError(
             f"terrain_proportions: fractions {dict(proportions)} sum to {total:g}, not 1 (valid types: {valid})"
         )
+
+
+def column_types(cfg: "TerrainCfg") -> list[str]:
+    """Type of each column: contiguous blocks in the order of terrain_proportions, sized by largest remainder."""
+    names = [n for n, p in cfg.terrain_proportions.items() if p > 0.0]
+    exact = np.array([cfg.terrain_proportions[n] * cfg.num_cols for n in names])
+    counts = np.floor(exact + 1e-9).astype(int)
+    remainder_order = np.argsort(-(exact - counts), kind="stable")
+    for i in remainder_order[: cfg.num_cols - counts.sum()]:
+        counts[i] += 1
+    empty = [n for n, k in zip(names, counts) if k == 0]
+    if empty:
+        raise ValueError(
+            f"terrain_proportions {cfg.terrain_proportions} over num_cols={cfg.num_cols} give no column to "
+            f"{empty}; raise num_cols or set their fraction to 0"
+        )
+    return [n for n, k in zip(names, counts) for _ in range(k)]

@@ -13,27 +13,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from envs.terrain.config import TerrainCfg
+from envs.terrain.config import TerrainCfg, column_types
 from envs.terrain.height_grid import HeightGrid
 from envs.terrain.layout import BOX_STYLE
 from envs.terrain.tiles import tile_function
-
-
-def column_types(cfg: TerrainCfg) -> list[str]:
-    """Type of each column: contiguous blocks in the order of terrain_proportions, sized by largest remainder."""
-    names = [n for n, p in cfg.terrain_proportions.items() if p > 0.0]
-    exact = np.array([cfg.terrain_proportions[n] * cfg.num_cols for n in names])
-    counts = np.floor(exact + 1e-9).astype(int)
-    remainder_order = np.argsort(-(exact - counts), kind="stable")
-    for i in remainder_order[: cfg.num_cols - counts.sum()]:
-        counts[i] += 1
-    empty = [n for n, k in zip(names, counts) if k == 0]
-    if empty:
-        raise ValueError(
-            f"terrain_proportions {cfg.terrain_proportions} over num_cols={cfg.num_cols} give no column to "
-            f"{empty}; raise num_cols or set their fraction to 0"
-        )
-    return [n for n, k in zip(names, counts) for _ in range(k)]
 
 
 def _floor_runs(start: float, end: float, gaps: list[tuple[float, float]]) -> list[tuple[float, float]]:

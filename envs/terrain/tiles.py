@@ -40,18 +40,24 @@ def flat_tile(rng, level, origin, cfg) -> TileLayout:
 
 
 def gap_tile(rng, level, origin, cfg) -> TileLayout:
-    """Pits across the full tile width; each pit has a floor box at the sampled depth."""
+    """Pits across the full tile width, all over one pit-floor slab at the tile's sampled depth.
+
+    One slab under the whole tile (hidden below the floor boxes elsewhere) serves every gap of the tile,
+    so the depth is drawn once per tile: 1 geom instead of num_goals, as every static geom costs
+    collision time in every step.
+    """
     spawn, goals, feature_xy = _course(rng, origin, cfg)
     tile = TileLayout(goals=goals, spawn=spawn)
-    half_w = cfg.tile_width / 2
-    centre_y = origin[1] + half_w
     for cx, _ in feature_xy:
         width = cfg.gap.width.sample(rng, level)
-        depth = cfg.gap.depth.sample(rng, level)
         tile.gaps.append((cx - width / 2, cx + width / 2))
-        # the pit floor fills from the bottom of the floor boxes up to -depth
-        half_h = (cfg.floor_thickness - depth) / 2
-        tile.add_box("pit", (cx, centre_y, -depth - half_h), (width / 2, half_w, half_h))
+    depth = cfg.gap.depth.sample(rng, level)
+    half_h = (cfg.floor_thickness - depth) / 2  # from the floor boxes' bottom up to -depth
+    tile.add_box(
+        "pit",
+        (origin[0] + cfg.tile_length / 2, origin[1] + cfg.tile_width / 2, -depth - half_h),
+        (cfg.tile_length / 2, cfg.tile_width / 2, half_h),
+    )
     return tile
 
 
