@@ -196,3 +196,50 @@ class ObservationBuilder:
         if self.heightmap_enabled:
             groups["heightmap"] = torch.clamp(actor_heights * s.heights, -clip_h, clip_h)
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+
+class ObstacleOverlay:
+    """One late obstacle per robot (a yawed box), overlaid onto sampled terrain heights.
+
+    The shared HeightGrid is never edited: each robot's box is tested against that robot's sample
+    points (a footprint test in the box frame) and raises the heights it covers to the box top. The
+    physical sensing sees a box as soon as it is placed; the perceived map only `lag_steps` later.
+    """
+
+    def __init__(self, num_envs: int, device):
+        self.device = torch.device(device)
+        self.active = torch.zeros(num_envs, dtype=torch.bool, device=self.device)
+        self.center = torch.zeros(num_envs, 3, device=self.device)
+        self.half = torch.zeros(num_envs, 3, device=self.device)
+        self.yaw = torch.zeros(num_envs, device=self.device)
+        self.age = torch.zeros(num_envs, dtype=torch.long, device=self.device)  # policy steps since placed
+
+    def place(self, ids: torch.Tensor, center: torch.Tensor, half: torch.Tensor, yaw: torch.Tensor) -> None:
+        self.active[ids] = True
+        self.center[ids] = center
+        self.half[ids] = half
+        self.yaw[ids] = yaw
+        self.age[ids] = 0
+
+    def clear(self, ids: torch.Tensor) -> None:
+        self.active[ids] = False
+        self.age[ids] = 0
+
+    def tick(self) -> None:
+        self.age += self.active.long()
+
+    def visible(self, lag_steps: int) -> torch.Tensor:
+        """(N,) bool: placed at least `lag_steps` policy steps ago."""
+        return self.active & (self.age >= lag_steps)
+
+    def apply(self, heights: torch.Tensor, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """World surface heights (N, K) at `points` (N, K, 2), raised where a `mask`ed robot's box covers them."""
+        if not bool(mask.any()):
+            return heights
+        d = points - self.center[:, None, :2]
+        c, s = torch.cos(self.yaw)[:, None], torch.sin(self.yaw)[:, None]
+        lx = c * d[..., 0] + s * d[..., 1]
+        ly = -s * d[..., 0] + c * d[..., 1]
+        inside = (lx.abs() <= self.half[:, None, 0]) & (ly.abs() <= self.half[:, None, 1]) & mask[:, None]
+        top = (self.center[:, 2] + self.half[:, 2])[:, None]
+        return torch.where(inside, torch.maximum(heights, top), heights)

@@ -1,0 +1,531 @@
+"""`ParkourEnv`: the batched humanoid parkour environment (rsl-rl-lib 5.x `VecEnv`, legged_gym attributes).
+
+One MjModel holds the robot, the whole terrain and one `dynamic_obstacle` mocap box; the backend keeps
+one MjData per robot. Per policy step: clip actions, PD targets = default + action_scale * action into
+ctrl, `decimation` physics substeps, read the state as torch tensors, update the goal commands,
+compute rewards and terminations, log, reset the robots that are done, build the observations.
+
+Done = failure (fall, roll/pitch, gap, unstable simulation) | time-out | course complete (success).
+Time-outs are reported in `extras["time_outs"]` for bootstrapping; successes are counted separately.
+`extras["next_base_lin_vel"]` is every robot's base-frame linear velocity after this step's physics,
+taken before any reset: the velocity-estimator target.
+
+Two height maps: the physical one (static terrain + each robot's late obstacle at once), used for the
+critic heightmap, base height and terminations; and the perceived one, a separate copy of the grid on
+which a late obstacle appears only `late_obstacle.perception_lag_s` after it was dropped. The actor's
+heightmap is read from the perceived map and then passed through `Perception` (training noise/delay,
+evaluation noises).
+
+Randomness: a numpy Generator (spawn noise) and torch Generators (commands, observation noise,
+curriculum, perception), all from `seed`; the same seed gives the same rollout.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+import mujoco
+
+from envs.backend import make_backend
+from envs.commands import GoalCommands
+from envs.config import EnvCfg
+from envs.episode_metrics import EpisodeMetrics
+from envs.observations import ObservationBuilder, ObstacleOverlay
+from envs.perception.perception import Perception
+from envs.rewards import FeetAirTime, RewardComputer, RewardInputs, feet_in_contact, soft_joint_pos_limits, soft_limits
+from envs.scene import build_scene
+from envs.sensors.heightmap import HeightScanner, yaw_from_quat
+from envs.terminations import TerminationInputs, compute_failures, roll_pitch_from_quat, time_out
+from envs.terrain import Terrain, initial_tiles, update_rows
+from robots.robot_cfg import RobotCfg
+
+
+def quat_rotate_inverse(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate world vectors v (N, 3) into the frame of unit quaternions q (N, 4), (w, x, y, z)."""
+    w, xyz = q[:, 0:1], q[:, 1:4]
+    t = 2.0 * torch.cross(xyz, v, dim=1)
+    return v - w * t + torch.cross(xyz, t, dim=1)
+
+
+def yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    """(n,) yaw -> (n, 4) (w, x, y, z) rotations about +z."""
+    return np.stack([np.cos(yaw / 2), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2)], axis=1)
+
+
+def _ids_tensor(env_ids, num_envs: int, device) -> torch.Tensor:
+    ids = torch.as_tensor(env_ids, device=device)
+    if ids.dtype == torch.bool:
+        ids = ids.nonzero(as_tuple=False).flatten()
+    ids = ids.long().flatten()
+    if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= num_envs):
+        raise ValueError(f"env ids must lie in [0, {num_envs}), got {ids.tolist()}")
+    return ids
+
+
+class ParkourEnv(VecEnv):
+    """Goal-reaching humanoid parkour on gap / hurdle / obstacle / flat courses."""
+
+    def __init__(self, cfg: EnvCfg, robot: RobotCfg, num_envs: int, device: str | torch.device = "cpu", seed: int = 0):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs <= 0:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(cfg, EnvCfg):
+            raise TypeError(f"cfg must be an EnvCfg, got {type(cfg).__name__}")
+        if not isinstance(robot, RobotCfg):
+            raise TypeError(f"robot must be a RobotCfg (robots.load(name)), got {type(robot).__name__}")
+        self.cfg = cfg
+        self.robot = robot
+        self.num_envs = int(num_envs)
+        self.device = torch.device(device)
+        self.seed = int(seed)
+        self.dt = cfg.policy_dt
+        self.decimation = cfg.sim.decimation
+        self.max_episode_length = int(math.ceil(cfg.episode_length_s / self.dt))
+        self.num_actions = robot.num_actions
+        self.np_rng = np.random.default_rng(self.seed)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(self.seed)
+
+        # --- world: terrain, scene, backend
+        self.terrain = Terrain(cfg.terrain)
+        self.scene = build_scene(robot, self.terrain, cfg.sim)
+        self.model = self.scene.model
+        self.backend = make_backend(cfg.sim.backend, self.model, self.num_envs, cfg.sim.num_threads)
+        self._resolve_model_ids()
+        self._bind_state_views()
+
+        dev = self.device
+        self.physical_grid = self.terrain.height_grid.to(dev)
+        self.perceived_grid = self.physical_grid.copy()  # kept separate: perception may lag or differ
+        self.obstacles = ObstacleOverlay(self.num_envs, dev)
+        self.obstacle_lag_steps = int(math.ceil(cfg.late_obstacle.perception_lag_s / self.dt - 1e-9))
+        self.actor_scanner = HeightScanner.from_cfg(cfg.heightmap.actor, dev)
+        self.critic_scanner = HeightScanner.from_cfg(cfg.heightmap.critic, dev)
+        self.perception = Perception(cfg.perception, self.num_envs, (self.actor_scanner.nx, self.actor_scanner.ny),
+                                     self.dt, dev, seed=self.seed + 1)
+
+        # --- robot constants (action order)
+        self.default_joint_pos = torch.tensor(robot.default_pos_array(), dtype=torch.float32, device=dev)
+        self.kp = torch.tensor(robot.kp_array(), dtype=torch.float32, device=dev)
+        self.action_scale = float(robot.action_scale)
+        self._default_np = robot.default_pos_array()
+        hard_limits = torch.tensor(self.model.jnt_range[self._joint_ids], dtype=torch.float32, device=dev)
+        self.joint_pos_limits = soft_joint_pos_limits(hard_limits, cfg.rewards.soft_joint_pos_limit_factor)
+        self.joint_vel_limits = soft_limits(torch.full((self.num_actions,), cfg.joint_vel_limit, device=dev),
+                                            cfg.rewards.soft_joint_vel_limit_factor)
+        torque_hard = torch.tensor(np.abs(self.model.actuator_forcerange[self._actuator_ids]).max(axis=1),
+                                   dtype=torch.float32, device=dev)
+        self.torque_limits = soft_limits(torque_hard, cfg.rewards.soft_torque_limit_factor)
+        names = robot.joint_names
+        self._group_ids = {k: torch.tensor([names.index(j) for j in getattr(robot, k)], dtype=torch.long, device=dev)
+                           for k in ("arm_joints", "hip_joints", "waist_joints")}
+        self.foot_body_mask = torch.tensor([b in robot.foot_bodies for b in robot.collision_bodies], device=dev)
+        self._feet_in_collision = [robot.collision_bodies.index(b) for b in robot.foot_bodies]
+
+        # --- components
+        self.commands = GoalCommands(cfg.commands, self.num_envs, cfg.terrain.num_goals, self.dt, dev, self.generator)
+        self.reward_computer = RewardComputer(robot.reward_weights, self.dt, cfg.rewards)
+        self.air_time = FeetAirTime(self.num_envs, self.dt, dev)
+        self.obs_builder = ObservationBuilder(cfg.observations, self.num_envs, self.num_actions,
+                                              self.actor_scanner.num_points, self.critic_scanner.num_points,
+                                              cfg.heightmap_enabled, dev, self.generator)
+        self.metrics = EpisodeMetrics(self.num_envs, dev)
+        self.num_obs = self.obs_builder.group_dim(cfg.observations.actor_groups)
+        self.num_privileged_obs = self.obs_builder.group_dim(cfg.observations.critic_groups)
+
+        # --- buffers
+        n, a = self.num_envs, self.num_actions
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.actions = torch.zeros(n, a, device=dev)
+        self.last_actions = torch.zeros(n, a, device=dev)
+        self.last_joint_vel = torch.zeros(n, a, device=dev)
+        self.rew_buf = torch.zeros(n, device=dev)
+        self.episode_sums = {name: torch.zeros(n, device=dev) for name in self.reward_computer.names}
+        self.terrain_rows, self.terrain_cols = initial_tiles(n, cfg.terrain, self.generator, dev)
+        self.terrain_levels_table = torch.tensor(self.terrain.levels, dtype=torch.float32, device=dev)
+        self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
+        self.spawn_table = torch.tensor(self.terrain.spawn_points, dtype=torch.float32, device=dev)
+        self.floor_z = torch.zeros(n, device=dev)
+        self.curriculum_enabled = cfg.curriculum
+        self.eval_tiles: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.sim_failures = 0  # unstable simulations reset so far
+        self.successes = 0  # completed courses so far
+        self._ctrl = self.backend.ctrl
+        self._gravity_dir = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
+        self._failed_now = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.extras: dict = {}
+        self._first_reset = True
+        self.reset()
+
+    # ------------------------------------------------------------------ model bookkeeping
+    def _resolve_model_ids(self) -> None:
+        m, robot = self.model, self.robot
+        name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)  # noqa: E731
+
+        def must(kind, name, what):
+            i = name2id(kind, name)
+            if i < 0:
+                raise ValueError(f"robot model {robot.mjcf} has no {what} named {name!r}")
+            return i
+
+        base_jnt = 0
+        if m.njnt == 0 or m.jnt_type[base_jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError("the robot's first joint must be its free base joint (docs/ARCHITECTURE.md)")
+        self._joint_ids = np.array([must(mujoco.mjtObj.mjOBJ_JOINT, j, "joint") for j in robot.joint_names])
+        qadr = m.jnt_qposadr[self._joint_ids]
+        if not np.array_equal(qadr, 7 + np.arange(len(qadr))):
+            raise ValueError("action joints must follow the free joint in joint_names order (qpos[7:7+A])")
+        self._actuator_ids = np.array([must(mujoco.mjtObj.mjOBJ_ACTUATOR, j, "actuator") for j in robot.joint_names])
+        if not np.array_equal(self._actuator_ids, np.arange(len(self._actuator_ids))) or m.nu != len(self._actuator_ids):
+            raise ValueError("actuators must be exactly the action joints, in joint_names order")
+        self._base_body = must(mujoco.mjtObj.mjOBJ_BODY, robot.base_body, "body")
+        self._foot_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.foot_bodies])
+        self._knee_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.knee_bodies])
+        self._sole_sites = np.array([[must(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in foot]
+                                     for foot in robot.foot_sole_sites])
+        force_cols = []
+        for body in robot.collision_bodies:
+            sid = must(mujoco.mjtObj.mjOBJ_SENSOR, f"contact_{body}", "contact sensor")
+            if m.sensor_dim[sid] != 4:
+                raise ValueError(f"sensor contact_{body} must have 4 values (found, force xyz), has {m.sensor_dim[sid]}")
+            adr = int(m.sensor_adr[sid])
+            force_cols.append([adr + 1, adr + 2, adr + 3])
+        self._force_cols = torch.tensor(force_cols, dtype=torch.long)  # (B, 3) columns of sensordata
+
+    # ------------------------------------------------------------------ state
+    def _bind_state_views(self) -> None:
+        """Zero-copy torch views of the backend's live arrays (refreshed in place by every step/reset).
+
+        The backend's outputs are read-only numpy arrays; torch cannot mark a tensor read-only, so the
+        views are created once here (the env only reads them) instead of converting every step.
+        """
+        b = self.backend
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+            self._t_qpos = torch.from_numpy(b.qpos)
+            self._t_qvel = torch.from_numpy(b.qvel)
+            self._t_force = torch.from_numpy(b.actuator_force)
+            self._t_sensordata = torch.from_numpy(b.sensordata)
+            self._t_xpos = torch.from_numpy(b.xpos)
+            self._t_site_xpos = torch.from_numpy(b.site_xpos)
+
+    def _read_state(self) -> None:
+        """All per-robot state of the current physics step as float32 torch tensors on `device`."""
+        dev, f32, a = self.device, torch.float32, self.num_actions
+        qpos, qvel = self._t_qpos, self._t_qvel
+        self.base_pos = qpos[:, 0:3].to(dev, f32)
+        self.base_quat = qpos[:, 3:7].to(dev, f32)
+        self.joint_pos = qpos[:, 7:7 + a].to(dev, f32)
+        self.base_lin_vel_world = qvel[:, 0:3].to(dev, f32)
+        self.base_ang_vel = qvel[:, 3:6].to(dev, f32)  # free joint: already in the body frame
+        self.joint_vel = qvel[:, 6:6 + a].to(dev, f32)
+        self.base_lin_vel = quat_rotate_inverse(self.base_quat, self.base_lin_vel_world)
+        self.projected_gravity = quat_rotate_inverse(self.base_quat, self._gravity_dir)
+        self.base_yaw = yaw_from_quat(self.base_quat)
+        self.torques = self._t_force.to(dev, f32)
+        # MuJoCo's contact sensor (body1 = the link, netforce) reports, in the world frame, the force the
+        # link exerts on what it touches; the force ON the link is its negative (support force: +z)
+        self.contact_forces = -self._t_sensordata[:, self._force_cols].to(dev, f32)  # (N, B, 3)
+        self.feet_pos = self._t_xpos[:, self._foot_bodies].to(dev, f32)
+        self.knee_pos = self._t_xpos[:, self._knee_bodies].to(dev, f32)
+        self.feet_sole_z = self._t_site_xpos[:, self._sole_sites, 2].to(dev, f32)
+        terrain_under = self._physical_heights(self.base_pos[:, None, :2])[:, 0]
+        self.base_height = self.base_pos[:, 2] - terrain_under
+
+    def _physical_heights(self, points: torch.Tensor) -> torch.Tensor:
+        """World surface heights at (N, K, 2): the static terrain plus each robot's late obstacle at once."""
+        return self.obstacles.apply(self.physical_grid.sample(points), points, self.obstacles.active)
+
+    def _perceived_heights(self, points: torch.Tensor) -> torch.Tensor:
+        """What the robot's map believes: the perceived grid plus obstacles older than the lag."""
+        return self.obstacles.apply(self.perceived_grid.sample(points), points,
+                                    self.obstacles.visible(self.obstacle_lag_steps))
+
+    def _heightmaps(self) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """(actor's perceived map before perception noise or None, critic's physical map), base-relative."""
+        z = self.base_pos[:, 2:3]
+        critic_pts = self.critic_scanner.world_points(self.base_pos, self.base_yaw)
+        critic = self._physical_heights(critic_pts) - z
+        actor = None
+        if self.cfg.heightmap_enabled:
+            actor_pts = self.actor_scanner.world_points(self.base_pos, self.base_yaw)
+            actor = self._perceived_heights(actor_pts) - z
+        return actor, critic
+
+    @property
+    def terrain_levels(self) -> torch.Tensor:
+        """(N,) normalised terrain level TL in [0, 1] of each robot's tile."""
+        return self.terrain_levels_table[self.terrain_rows]
+
+    # ------------------------------------------------------------------ VecEnv API
+    def get_observations(self) -> TensorDict:
+        return self.obs_buf
+
+    def reset(self) -> TensorDict:
+        """Reset every robot; returns the observations."""
+        self.reset_idx(torch.arange(self.num_envs, device=self.device))
+        self._read_state()
+        self.obs_buf = self._observations(torch.arange(self.num_envs, device=self.device))
+        return self.obs_buf
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        if actions.shape != (self.num_envs, self.num_actions):
+            raise ValueError(f"actions must be ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+        clip = self.cfg.clip_actions
+        actions = torch.clamp(torch.nan_to_num(actions.to(self.device, torch.float32), nan=0.0), -clip, clip)
+        self.actions = actions
+        targets = self.default_joint_pos + self.action_scale * actions
+        self._ctrl[:] = targets.detach().cpu().double().numpy()
+        self.backend.step(self.decimation)
+        failed_np = self.backend.failed()
+        failed = torch.from_numpy(failed_np).to(self.device)
+        if failed_np.any():
+            self._report_failures(failed_np)
+
+        self._read_state()
+        if failed_np.any():
+            self._sanitise(failed)
+        self.episode_length_buf += 1
+        self.obstacles.tick()
+        reached = self.commands.update(self.base_pos[:, :2], self.base_yaw)
+
+        # rewards
+        joint_acc = (self.joint_vel - self.last_joint_vel) / self.dt
+        feet_forces = self.contact_forces[:, self._feet_in_collision]
+        contact = feet_in_contact(feet_forces, self.cfg.rewards.feet_contact_force_threshold)
+        air_time, first_contact = self.air_time.update(contact)
+        inputs = RewardInputs(
+            base_lin_vel=self.base_lin_vel, base_lin_vel_world=self.base_lin_vel_world,
+            base_ang_vel=self.base_ang_vel, projected_gravity=self.projected_gravity,
+            base_height=self.base_height, base_yaw=self.base_yaw,
+            joint_pos=self.joint_pos, joint_vel=self.joint_vel, joint_acc=joint_acc, torques=self.torques,
+            actions=self.actions, last_actions=self.last_actions, default_joint_pos=self.default_joint_pos,
+            kp=self.kp, joint_pos_limits=self.joint_pos_limits, joint_vel_limits=self.joint_vel_limits,
+            torque_limits=self.torque_limits, goal_dir=self.commands.target_dir,
+            delta_yaw=self.commands.command[:, 0], command_vel=self.commands.lin_vel,
+            contact_forces=self.contact_forces, foot_body_mask=self.foot_body_mask,
+            feet_contact_forces=feet_forces, feet_air_time=air_time, first_contact=first_contact,
+            feet_pos=self.feet_pos, knee_pos=self.knee_pos, feet_sole_z=self.feet_sole_z,
+            arm_joint_ids=self._group_ids["arm_joints"], hip_joint_ids=self._group_ids["hip_joints"],
+            waist_joint_ids=self._group_ids["waist_joints"], base_height_target=float(self.robot.base_height_target),
+            min_feet_distance=float(self.robot.min_feet_distance), params=self.reward_computer.params,
+        )
+        rewards, per_term = self.reward_computer.compute(inputs)
+        rewards = torch.where(failed, torch.zeros_like(rewards), rewards)
+        for name, value in per_term.items():
+            self.episode_sums[name] += torch.where(failed, torch.zeros_like(value), value)
+        self.rew_buf = rewards
+
+        # terminations
+        roll, pitch = roll_pitch_from_quat(self.base_quat)
+        fails, parts = compute_failures(
+            TerminationInputs(base_pos=self.base_pos, base_height=self.base_height, roll=roll, pitch=pitch,
+                              floor_z=self.floor_z), self.cfg.termination)
+        fails = fails | failed
+        success = self.commands.course_complete() & ~fails
+        timeouts = time_out(self.episode_length_buf, self.max_episode_length) & ~fails & ~success
+        dones = fails | success | timeouts
+
+        collided = (torch.linalg.vector_norm(self.contact_forces, dim=-1) > self.cfg.rewards.collision_force_threshold)
+        collided = (collided & ~self.foot_body_mask).any(dim=1)
+        self.metrics.step(rewards, collided, torch.linalg.vector_norm(self.base_lin_vel_world[:, :2], dim=1), reached)
+
+        self.extras = {
+            "time_outs": timeouts,
+            "next_base_lin_vel": self.base_lin_vel.clone(),  # before any reset: the estimator target
+            "terminations": {name: mask for name, mask in parts.items()},
+            "success": success,
+        }
+        log = {"/terrain_level": self.terrain_levels.mean()}
+        done_ids = dones.nonzero(as_tuple=False).flatten()
+        if len(done_ids) > 0:
+            ep = self.metrics.finish(
+                done_ids, goals_reached=self.commands.goal_idx[done_ids], num_goals=self.commands.num_goals,
+                fell=fails[done_ids], success=success[done_ids], time_out=timeouts[done_ids],
+                row=self.terrain_rows[done_ids], col=self.terrain_cols[done_ids],
+                terrain_level=self.terrain_levels[done_ids])
+            self.successes += int(success.sum())
+            log["/goals_reached"] = ep["goals_fraction"].mean()
+            log["/collision_ratio"] = ep["collision_ratio"].mean()
+            log["/success_rate"] = ep["success"].float().mean()
+            log["/fall_rate"] = ep["fell"].float().mean()
+            for name, sums in self.episode_sums.items():
+                log[f"Episode_Reward/{name}"] = sums[done_ids].mean() / self.cfg.episode_length_s
+            self.extras["episode_metrics"] = ep
+        log["/sim_failures"] = torch.tensor(float(self.sim_failures))
+        self.extras["log"] = log
+
+        self.last_actions = self.actions.clone()
+        self.last_joint_vel = self.joint_vel.clone()
+        if len(done_ids) > 0:
+            self.reset_idx(done_ids)
+            self._read_state()
+        self.obs_buf = self._observations(done_ids)
+        return self.obs_buf, self.rew_buf, dones.to(torch.long), self.extras
+
+    # ------------------------------------------------------------------ resets
+    def reset_idx(self, env_ids) -> None:
+        """New episodes for `env_ids`: curriculum update, spawn on the tile, small noise around the default pose."""
+        ids = _ids_tensor(env_ids, self.num_envs, self.device)
+        if ids.numel() == 0:
+            return
+        if self.eval_tiles is not None:
+            self.terrain_rows[ids] = self.eval_tiles[0][ids]
+            self.terrain_cols[ids] = self.eval_tiles[1][ids]
+        elif self.curriculum_enabled and not self._first_reset:
+            self.terrain_rows[ids] = update_rows(self.terrain_rows[ids], self.commands.goals_fraction()[ids],
+                                                 self.cfg.terrain, self.generator)
+        rows, cols = self.terrain_rows[ids], self.terrain_cols[ids]
+        goals = self.goals_table[rows, cols]  # (n, G, 2)
+        spawn = self.spawn_table[rows, cols]  # (n, 3)
+        qpos, qvel = self._initial_state(spawn.cpu().numpy().astype(np.float64), goals[:, 0].cpu().numpy())
+        ids_np = ids.cpu().numpy()
+        self.backend.reset(ids_np, qpos, qvel)
+        self._ctrl[ids_np] = self._default_np
+        self.floor_z[ids] = spawn[:, 2]
+        self.obstacles.clear(ids)
+        self.commands.reset(ids, goals)
+        self.perception.reset(ids)
+        self.air_time.reset(ids)
+        self.actions[ids] = 0.0
+        self.last_actions[ids] = 0.0
+        self.last_joint_vel[ids] = torch.from_numpy(qvel[:, 6:6 + self.num_actions]).to(self.device, torch.float32)
+        self.episode_length_buf[ids] = 0
+        for sums in self.episode_sums.values():
+            sums[ids] = 0.0
+        self._first_reset = False
+
+    def _initial_state(self, spawn: np.ndarray, first_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """qpos (n, nq), qvel (n, nv) at the spawn points, facing the first goal, with small noise."""
+        c, rng, n = self.cfg.init_state, self.np_rng, len(spawn)
+        a = self.num_actions
+        qpos = np.zeros((n, self.model.nq))
+        qvel = np.zeros((n, self.model.nv))
+        xy = spawn[:, :2] + rng.uniform(-c.pos_noise_xy, c.pos_noise_xy, (n, 2))
+        heading = np.arctan2(first_goal[:, 1] - xy[:, 1], first_goal[:, 0] - xy[:, 0])
+        yaw = heading + rng.uniform(-c.yaw_noise, c.yaw_noise, n)
+        qpos[:, 0:2] = xy
+        qpos[:, 2] = spawn[:, 2] + self.robot.init_height + c.height_offset
+        qpos[:, 3:7] = yaw_quat(yaw)
+        qpos[:, 7:7 + a] = self._default_np + rng.uniform(-c.joint_pos_noise, c.joint_pos_noise, (n, a))
+        qvel[:, 0:6] = rng.uniform(-c.base_vel_noise, c.base_vel_noise, (n, 6))
+        qvel[:, 6:6 + a] = rng.uniform(-c.joint_vel_noise, c.joint_vel_noise, (n, a))
+        return qpos, qvel
+
+    def _report_failures(self, failed: np.ndarray) -> None:
+        ids = np.flatnonzero(failed)
+        self.sim_failures += len(ids)
+        messages = self.backend.failure_messages()
+        detail = "; ".join(f"env {i}: {messages.get(int(i), 'unstable')}" for i in ids[:8])
+        more = f" (and {len(ids) - 8} more)" if len(ids) > 8 else ""
+        warnings.warn(f"unstable simulation(s) {ids.tolist()} reset: {detail}{more}", RuntimeWarning, stacklevel=3)
+
+    def _sanitise(self, failed: torch.Tensor) -> None:
+        """Give failed robots finite state so rewards/observations stay finite until their reset."""
+        for name in ("base_pos", "base_quat", "joint_pos", "base_lin_vel_world", "base_ang_vel", "joint_vel",
+                     "base_lin_vel", "projected_gravity", "base_yaw", "torques", "contact_forces", "feet_pos",
+                     "knee_pos", "feet_sole_z", "base_height"):
+            value = getattr(self, name)
+            setattr(self, name, torch.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0))
+
+    # ------------------------------------------------------------------ observations
+    def _observations(self, reset_ids: torch.Tensor) -> TensorDict:
+        actor, critic = self._heightmaps()
+        if actor is not None:
+            actor = self.perception.apply(actor, self.terrain_levels)
+        return self.obs_builder.build(
+            command=self.commands.compute(self.base_pos[:, :2], self.base_yaw),
+            dof_pos_rel=self.joint_pos - self.default_joint_pos, dof_vel=self.joint_vel,
+            ang_vel=self.base_ang_vel, gravity=self.projected_gravity, last_action=self.last_actions,
+            base_lin_vel=self.base_lin_vel, actor_heights=actor, critic_heights=critic, reset_ids=reset_ids)
+
+    @property
+    def obs_groups(self) -> dict[str, list[str]]:
+        """The runner's `obs_groups` for this configuration: {"actor": [...], "critic": [...]}."""
+        o = self.cfg.observations
+        return {"actor": list(o.actor_groups), "critic": list(o.critic_groups)}
+
+    def group_dim(self, groups) -> int:
+        """Width of the concatenated observation `groups` (unknown names raise, naming the valid ones)."""
+        return self.obs_builder.group_dim(groups)
+
+    # ------------------------------------------------------------------ late obstacles
+    def drop_obstacle(self, env_ids, distance_ahead: float | None = None, size=None) -> None:
+        """Place each robot's `dynamic_obstacle` box `distance_ahead` m in front of it, facing it.
+
+        The physics and the physical heights have it at once; the perceived map only after
+        `late_obstacle.perception_lag_s`. `size` (3,) full extents in m overrides the scene's box size.
+        """
+        ids = _ids_tensor(env_ids, self.num_envs, self.device)
+        if ids.numel() == 0:
+            return
+        dist = self.cfg.late_obstacle.default_distance_ahead if distance_ahead is None else float(distance_ahead)
+        if size is None:
+            half = np.asarray(self.scene.obstacle_half_size, dtype=np.float64)
+        else:
+            size = np.asarray(size, dtype=np.float64).reshape(-1)
+            if size.shape != (3,) or (size <= 0).any():
+                raise ValueError(f"obstacle size must be 3 positive full extents (m), got {size.tolist()}")
+            half = size / 2
+            self._set_obstacle_size(ids.cpu().numpy(), half)
+        yaw = self.base_yaw[ids]
+        n = len(ids)
+        center_xy = self.base_pos[ids, :2] + dist * torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=1)
+        ground = self.physical_grid.sample(center_xy)
+        half_t = torch.tensor(half, dtype=torch.float32, device=self.device).expand(n, 3)
+        center = torch.cat([center_xy, (ground + half_t[:, 2])[:, None]], dim=1)
+        ids_np = ids.cpu().numpy()
+        mocap = self.scene.obstacle_mocap_id
+        self.backend.mocap_pos[ids_np, mocap] = center.cpu().double().numpy()
+        self.backend.mocap_quat[ids_np, mocap] = yaw_quat(yaw.cpu().double().numpy())
+        self.obstacles.place(ids, center, half_t, yaw)
+
+    def _set_obstacle_size(self, ids: np.ndarray, half: np.ndarray) -> None:
+        g = self.scene.obstacle_geom_id
+        size = np.array(self.backend.model_field("geom_size")[ids])
+        size[:, g] = half
+        self.backend.set_model_field("geom_size", size, ids)
+        rbound = np.array(self.backend.model_field("geom_rbound")[ids])
+        rbound[:, g] = np.linalg.norm(half)
+        self.backend.set_model_field("geom_rbound", rbound, ids)
+        aabb = np.array(self.backend.model_field("geom_aabb")[ids])
+        aabb[:, g, 3:] = half
+        self.backend.set_model_field("geom_aabb", aabb, ids)
+
+    # ------------------------------------------------------------------ evaluation hooks
+    def set_eval_mode(self, level: float = 1.0, terrain_type: str | None = None, record_episodes: bool = True) -> None:
+        """Fix every robot on the row nearest `level` (TL in [0, 1]) and columns of `terrain_type`
+        (all columns when None), turn the curriculum off, record per-episode metrics, reset all."""
+        if not 0.0 <= float(level) <= 1.0:
+            raise ValueError(f"level must be a terrain level in [0, 1], got {level}")
+        row = int(np.argmin(np.abs(self.terrain.levels - float(level))))
+        types = self.terrain.col_types
+        if terrain_type is None:
+            cols = np.arange(len(types))
+        else:
+            cols = np.array([c for c, t in enumerate(types) if t == terrain_type])
+            if cols.size == 0:
+                raise ValueError(f"terrain type {terrain_type!r} has no column in this terrain; "
+                                 f"available types: {sorted(set(types))}")
+        env_cols = torch.tensor(cols[np.arange(self.num_envs) % cols.size], dtype=torch.long, device=self.device)
+        env_rows = torch.full((self.num_envs,), row, dtype=torch.long, device=self.device)
+        self.eval_tiles = (env_rows, env_cols)
+        self.metrics.recording = record_episodes
+        self.metrics.pop()
+        self.reset()
+
+    def clear_eval_mode(self) -> None:
+        """Back to training: curriculum as configured, no episode recording."""
+        self.eval_tiles = None
+        self.metrics.recording = False
+
+    def pop_episode_metrics(self) -> dict[str, np.ndarray]:
+        """Metrics of the episodes finished since the last call (see envs.episode_metrics)."""
+        return self.metrics.pop()
+
+    def close(self) -> None:
+        """Nothing to release explicitly (the batch frees itself); present for API symmetry."""
