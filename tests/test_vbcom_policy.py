@@ -45,7 +45,7 @@ class Const(nn.Module):
 def _loaded(kind, robot="g1", period=50):
     cfg = {"train": {"estimators": {"switch_period": period}},
            "env": {"observations": {"scales": {"dof_vel": 0.05}}}}
-    return SimpleNamespace(robot=robot, policy_type=kind, cfg=cfg, num_actions=A,
+    return SimpleNamespace(robot=robot, policy_type=kind, cfg=cfg, obs_dims=SimpleNamespace(num_actions=A),
                            actor=Actor(kind == "vision"), return_estimator=Estimator())
 
 

@@ -125,5 +125,5 @@ def checkpoint_period(loaded) -> int:
 def joint_velocity_layout(loaded) -> tuple[tuple[int, int], float]:
     """(slice of qd in the proprio frame, its observation scale) from the checkpoint's observation config."""
     scale = float(cfg_get(cfg_get(loaded.cfg, OBS_KEY), "scales.dof_vel"))
-    a = int(loaded.num_actions) if hasattr(loaded, "num_actions") else len(loaded.robot.joint_names)
+    a = int(loaded.obs_dims.num_actions)
     return (3 + a, 3 + 2 * a), scale  # frame [c (3), q - q0 (A), qd (A), ...] (envs.observations.FrameLayout)
