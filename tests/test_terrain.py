@@ -285,3 +285,19 @@ def test_initial_tiles_respect_max_init_level_and_spread_columns():
     rows, cols = initial_tiles(8, cfg, generator=torch.Generator().manual_seed(0))
     assert rows.min() >= 0 and rows.max() <= 2
     assert cols.tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
+
+
+@pytest.mark.parametrize(
+    "data, problem",
+    [
+        ({"gap": {"width": {"low": [0.3, 0.0], "high": [0.2, 0.0]}}}, "bounds must satisfy"),
+        ({"tile_length": 8.0}, "cannot fit a feature"),
+        ({"max_init_level": 10}, "max_init_level must be in"),
+        ({"resolution": 0.1}, "resolution must be in"),
+        ({"move_up_completion": 0.2, "move_down_completion": 0.5}, "move_down_completion"),
+        ({"floor_thickness": 1.0}, "must exceed the deepest gap"),
+    ],
+)
+def test_inconsistent_terrain_configs_are_rejected(data, problem):
+    with pytest.raises(ConfigError, match=problem):
+        from_dict(TerrainCfg, data, "terrain.yaml")

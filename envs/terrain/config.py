@@ -155,10 +155,11 @@ class TerrainCfg:
                 f"{extent} m along the course plus goal_clearance {self.goal_clearance} m on both sides; "
                 "lengthen the tile, use fewer goals or narrow feature_position"
             )
-        if 2 * self.goal_lateral_jitter + 1.0 > self.tile_width:
+        half_span = max(r.bounds(tl)[1] for tl in (0.0, 1.0) for r in (self.hurdle.width, self.obstacle.length)) / 2
+        if self.goal_lateral_jitter + max(half_span, 0.5) > self.tile_width / 2:
             raise ValueError(
-                f"goal_lateral_jitter {self.goal_lateral_jitter} leaves less than 0.5 m between a goal and the "
-                f"tile's side (tile_width {self.tile_width})"
+                f"tile_width {self.tile_width} is too narrow for goal_lateral_jitter {self.goal_lateral_jitter}: "
+                f"a goal needs 0.5 m and a feature {half_span:g} m to the tile's side"
             )
 
 

@@ -12,6 +12,11 @@ import torch
 from envs.terrain.config import TerrainCfg
 
 
+def _draw_device(generator: torch.Generator | None, fallback) -> torch.device:
+    """Random draws must happen on the generator's own device."""
+    return generator.device if generator is not None else torch.device(fallback)
+
+
 def update_rows(rows: torch.Tensor, completion: torch.Tensor, cfg: TerrainCfg,
                 generator: torch.Generator | None = None) -> torch.Tensor:
     """New rows (N,) long for robots at `rows` (N,) whose episodes ended with `completion` (N,) in [0, 1]."""
@@ -21,7 +26,8 @@ def update_rows(rows: torch.Tensor, completion: torch.Tensor, cfg: TerrainCfg,
     down = (completion < cfg.move_down_completion) & ~up
     new_rows = rows.long() + up.long() - down.long()
     solved = new_rows >= cfg.num_rows
-    random_rows = torch.randint(0, cfg.num_rows, rows.shape, generator=generator, device="cpu").to(rows.device)
+    random_rows = torch.randint(0, cfg.num_rows, rows.shape, generator=generator,
+                                device=_draw_device(generator, rows.device)).to(rows.device)
     return torch.where(solved, random_rows, new_rows.clamp(min=0))
 
 
@@ -30,6 +36,7 @@ def initial_tiles(num_envs: int, cfg: TerrainCfg, generator: torch.Generator | N
     """Rows drawn uniformly from [0, max_init_level]; columns spread evenly so types follow the proportions."""
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-    rows = torch.randint(0, cfg.max_init_level + 1, (num_envs,), generator=generator).to(device)
+    rows = torch.randint(0, cfg.max_init_level + 1, (num_envs,), generator=generator,
+                         device=_draw_device(generator, device)).to(device)
     cols = (torch.arange(num_envs) * cfg.num_cols // num_envs).to(device)
     return rows, cols
