@@ -34,6 +34,7 @@ import mujoco
 from envs.backend import make_backend
 from envs.commands import GoalCommands
 from envs.config import EnvCfg
+from envs.domain_rand import DomainRandomizer
 from envs.episode_metrics import EpisodeMetrics
 from envs.observations import ObservationBuilder, ObstacleOverlay
 from envs.perception.perception import Perception
@@ -97,6 +98,9 @@ class ParkourEnv(VecEnv):
         self.backend = make_backend(cfg.sim.backend, self.model, self.num_envs, cfg.sim.num_threads)
         self._resolve_model_ids()
         self._bind_state_views()
+        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.backend, robot.base_body, self.dt, seed=self.seed + 2)
+        self.domain_rand.apply_startup()
+        self.common_step_counter = 0  # policy steps since construction (push schedule)
 
         dev = self.device
         self.physical_grid = self.terrain.height_grid.to(dev)
@@ -280,6 +284,8 @@ class ParkourEnv(VecEnv):
         self.actions = actions
         targets = self.default_joint_pos + self.action_scale * actions
         self._ctrl[:] = targets.detach().cpu().double().numpy()
+        self.common_step_counter += 1
+        self.domain_rand.maybe_push(self.common_step_counter)
         self.backend.step(self.decimation)
         failed_np = self.backend.failed()
         failed = torch.from_numpy(failed_np).to(self.device)
@@ -384,6 +390,7 @@ class ParkourEnv(VecEnv):
         spawn = self.spawn_table[rows, cols]  # (n, 3)
         qpos, qvel = self._initial_state(spawn.cpu().numpy().astype(np.float64), goals[:, 0].cpu().numpy())
         ids_np = ids.cpu().numpy()
+        self.domain_rand.on_reset(ids_np)
         self.backend.reset(ids_np, qpos, qvel)
         self._ctrl[ids_np] = self._default_np
         self.floor_z[ids] = spawn[:, 2]

@@ -1,0 +1,70 @@
+# ParkourEnv configuration (envs.config.EnvCfg), loaded strictly: an unknown key is an error.
+# Sections left out take their dataclass defaults, each commented in its source file:
+#   sim, domain_rand  -> envs/sim_config.py      terrain    -> envs/terrain/config.py (train.py merges
+#   perception        -> envs/perception/config.py             cfg/terrain/<name>.yaml into `terrain`)
+#   rewards (params)  -> envs/rewards/params.py  reward WEIGHTS live with the robot (cfg/robot/<name>.yaml)
+
+episode_length_s: 20.0      # s per episode (Extreme Parkour); 1000 policy steps at 50 Hz, enough for a 16 m course
+heightmap_enabled: true     # compute the actor's perceived heightmap; the blind policy sets false (and drops
+                            # "heightmap" from observations.actor_groups)
+curriculum: true            # legged_gym rows curriculum from the fraction of goals reached (off in evaluation)
+joint_vel_limit: 20.0       # rad/s, dof_vel_limits reward (MuJoCo models carry no speed limits; below Unitree's 20-37 rad/s)
+clip_actions: 10.0          # actions clipped to +-10 before PD targets (0.25 * 10 = 2.5 rad: never binding in practice)
+
+heightmap:                  # robot-centric, yaw-aligned sample grids (envs/sensors/config.py)
+  actor:                    # the paper's actor map: forward -0.35..0.85 m, lateral -0.35..0.35 m
+    forward_range: [-0.35, 0.85]
+    lateral_range: [-0.35, 0.35]
+    spacing: 0.05           # m: two points across a 0.1 m hurdle (25 x 15 = 375 values)
+  critic:                   # the paper's larger critic map, 1.6 m x 1.0 m (33 x 21 = 693 values)
+    forward_range: [-0.4, 1.2]
+    lateral_range: [-0.5, 0.5]
+    spacing: 0.05
+
+commands:
+  lin_vel_range: [0.0, 1.0] # m/s, v_c drawn uniformly at reset (the paper's table)
+  yaw_rate_range: [-0.5, 0.5]  # rad/s, the paper's table (only for policies that use a yaw-rate command)
+  goal_radius: 0.2          # m, a goal is reached within this distance (Extreme Parkour) ...
+  goal_hold_s: 0.1          # s ... held this long (5 policy steps)
+  resampling_time_s: 0.0    # 0: one v_c per episode
+
+observations:
+  history_length: 10        # H frames of proprio_history, oldest first, newest last (SPEC default)
+  clip: 100.0               # proprioceptive values clipped after scaling (legged_gym)
+  clip_heights: 2.0         # m: heightmaps clipped to +-2 (a gap floor reads ~-2.3 below the base -> -2)
+  actor_groups: [proprio, heightmap]  # num_obs = their widths; the VB-Com runner picks its own groups
+  critic_groups: [critic]             # num_privileged_obs
+  scales:                   # legged_gym scales
+    command: 1.0
+    dof_pos: 1.0
+    dof_vel: 0.05
+    ang_vel: 0.25
+    gravity: 1.0
+    last_action: 1.0
+    lin_vel: 2.0            # critic only
+    heights: 1.0
+  noise:                    # uniform +-value in raw units, legged_gym defaults; commands/actions get none
+    enabled: true
+    noise_level: 1.0
+    dof_pos: 0.01           # rad
+    dof_vel: 1.5            # rad/s
+    ang_vel: 0.2            # rad/s
+    gravity: 0.05
+
+termination:
+  min_base_height: 0.3      # m above the terrain under the pelvis (standing: G1 0.73, H1 ~1.0)
+  max_roll: 1.0             # rad (~57 deg)
+  max_pitch: 1.0            # rad
+  gap_fall_depth: 0.3       # m below the floor: the robot dropped into a pit (pits are 1.5-1.8 m deep)
+
+init_state:                 # small noise around the default pose: no large joint offsets on a humanoid
+  pos_noise_xy: 0.1         # m around the tile's spawn point
+  yaw_noise: 0.2            # rad around the heading to the first goal
+  joint_pos_noise: 0.03     # rad
+  joint_vel_noise: 0.0      # rad/s
+  base_vel_noise: 0.0       # m/s, rad/s
+  height_offset: 0.02       # m above RobotCfg.init_height, dropped gently onto the floor
+
+late_obstacle:              # env.drop_obstacle(ids, distance_ahead, size): the paper's dynamic obstacles
+  perception_lag_s: 1.0     # s before the perceived map shows it (elevation-map integration); 1e6 = never
+  default_distance_ahead: 1.0  # m in front of the base when drop_obstacle gets no distance
