@@ -1,5 +1,6 @@
 """Parkour terrain: configuration, tile generators, the box-built Terrain, its HeightGrid, the curriculum."""
 from envs.terrain.config import (
+    column_types,
     TERRAIN_TYPES,
     GapCfg,
     HurdleCfg,
@@ -11,7 +12,7 @@ from envs.terrain.config import (
 from envs.terrain.curriculum import initial_tiles, update_rows
 from envs.terrain.height_grid import HeightGrid
 from envs.terrain.layout import BOX_STYLE, TileLayout
-from envs.terrain.terrain import Terrain, column_types
+from envs.terrain.terrain import Terrain
 from envs.terrain.tiles import TILE_FUNCTIONS, tile_function
 
 if set(TILE_FUNCTIONS) != set(TERRAIN_TYPES):

@@ -6,7 +6,8 @@ rows lie further along +x, so a column is one long course of growing difficulty.
 
 Everything is a static axis-aligned box (true vertical faces, no heightfield ramps). To keep the geom
 count low the floor is merged: one box per run of floor between gaps along a column, adjacent columns
-with identical runs share their boxes, and the border is four boxes.
+with identical runs share their boxes, the border is four boxes, and each gap tile has one pit-floor
+slab under it (the floors of all its pits).
 """
 from __future__ import annotations
 
