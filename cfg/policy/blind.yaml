@@ -1,0 +1,18 @@
+# Blind policy: the actor sees proprioception and the velocity estimate only; the heightmap is ignored
+# (the terrain encoder is not built). Same rewards, action space and estimators as the vision policy.
+# A partial experiment: any of the sections run, robot, env, train, policy may be overridden here.
+policy:
+  type: blind
+  # Paper appendix "Implementation Details": hidden layers of each network (ELU).
+  actor_hidden_dims: [512, 256, 128]
+  critic_hidden_dims: [512, 256, 128]
+  # Unused by the blind policy (no terrain encoder); kept so every policy file lists the same keys.
+  terrain_encoder_dims: [128, 128, 64]
+  velocity_estimator_dims: [512, 256, 32]   # then a linear layer to the 3 velocity components
+  return_estimator_dims: [512, 256, 128]    # then a linear layer to the scalar return
+  activation: elu
+  # Initial std of the Gaussian action distribution (rsl-rl's default).
+  init_noise_std: 1.0
+  # Empirical observation normalisation inside each network (kept in checkpoints and exports).
+  # Off: the env already scales its observations (legged_gym style), as Extreme Parkour does.
+  obs_normalization: false

@@ -1,0 +1,121 @@
+"""Checkpoint files: everything needed to resume training, or to rebuild a policy from the file alone.
+
+A checkpoint (torch.save of a dict) holds
+- `format`: CHECKPOINT_FORMAT;
+- `iter`: the number of completed learning iterations (a resumed run continues at this index);
+- `config`: the full resolved experiment dict (vbcom.config.compose), `meta`: robot name, policy type
+  and observation/action sizes (vbcom.networks.ObsDims);
+- the state dicts of actor (with its velocity estimator and normalisers), critic and return estimator,
+  and of all three optimisers (PPO, velocity estimator, return estimator), plus the adaptive learning rate.
+`load_policy(path)` rebuilds the inference modules without an environment (in a notebook, play, export).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from robots.configclass import from_dict
+from vbcom.config import PolicyCfg
+from vbcom.networks import ActorCore, ObsDims, ReturnEstimator, VelocityEstimator, build_core, build_return_estimator
+
+CHECKPOINT_FORMAT = "vbcom-checkpoint-v1"
+
+
+class CheckpointMismatchError(ValueError):
+    """A checkpoint trained for another robot, policy type or observation sizes than requested."""
+
+
+def make_meta(robot: str, policy_type: str, dims: ObsDims) -> dict:
+    return {"robot": robot, "policy_type": policy_type, "obs_dims": dims.as_dict()}
+
+
+def save_checkpoint(path: str | Path, state: dict, config: dict, meta: dict, iterations_done: int,
+                    infos: dict | None = None) -> Path:
+    """Write atomically (temporary file then rename), so a crash mid-write never leaves a torn checkpoint."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = dict(state)
+    payload.update(format=CHECKPOINT_FORMAT, iter=int(iterations_done), config=config, meta=meta, infos=infos)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise CheckpointMismatchError(f"{path}: not a VB-Com checkpoint (format expected {CHECKPOINT_FORMAT!r}, "
+                                      f"found {found!r})")
+    return ckpt
+
+
+def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<checkpoint>") -> None:
+    """Raise CheckpointMismatchError naming every field whose expected and found values differ."""
+    found = ckpt["meta"]
+    problems = []
+    for key in ("robot", "policy_type"):
+        if found.get(key) != expected_meta[key]:
+            problems.append(f"{key}: expected {expected_meta[key]!r}, found {found.get(key)!r}")
+    for key, value in expected_meta["obs_dims"].items():
+        got = found.get("obs_dims", {}).get(key)
+        if got != value:
+            problems.append(f"obs size '{key}': expected {value}, found {got}")
+    if problems:
+        raise CheckpointMismatchError(f"checkpoint {path} does not match the configuration: " + "; ".join(problems))
+
+
+@dataclass
+class LoadedPolicy:
+    """A trained policy rebuilt from its checkpoint; modules are in eval mode and TorchScript-scriptable."""
+
+    path: Path
+    robot: str
+    policy_type: str  # 'vision' | 'blind' | 'noisy'
+    cfg: dict  # the resolved experiment configuration it was trained with
+    obs_dims: ObsDims
+    iteration: int
+    actor: ActorCore  # (proprio, proprio_history, heightmap) -> deterministic action mean
+    return_estimator: ReturnEstimator  # (proprio_history) -> (N,)
+
+    @property
+    def velocity_estimator(self) -> VelocityEstimator:
+        return self.actor.velocity_estimator
+
+    @torch.no_grad()
+    def act(self, obs) -> torch.Tensor:
+        """Deterministic actions from an env observation TensorDict."""
+        return self.actor(obs["proprio"], obs["proprio_history"], obs["heightmap"])
+
+
+def _prefixed(state: dict, prefix: str) -> dict:
+    return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
+    """Rebuild actor, velocity estimator and return estimator from a checkpoint, without an environment."""
+    ckpt = load_checkpoint(path, map_location=device)
+    meta, config = ckpt["meta"], ckpt["config"]
+    policy_cfg = from_dict(PolicyCfg, config["policy"], f"{path}: config.policy")
+    dims = ObsDims(**meta["obs_dims"])
+    actor = build_core(policy_cfg, dims)
+    actor.load_state_dict(_prefixed(ckpt["actor_state_dict"], "core."), strict=True)
+    return_estimator = build_return_estimator(policy_cfg, dims)
+    return_estimator.load_state_dict(ckpt["return_estimator_state_dict"], strict=True)
+    return LoadedPolicy(
+        path=Path(path),
+        robot=meta["robot"],
+        policy_type=meta["policy_type"],
+        cfg=config,
+        obs_dims=dims,
+        iteration=int(ckpt["iter"]),
+        actor=actor.to(device).eval(),
+        return_estimator=return_estimator.to(device).eval(),
+    )

@@ -1,0 +1,216 @@
+"""Typed experiment configuration: cfg/ YAML files composed, overridden with --set, validated.
+
+Composition order (later wins): cfg/env/base.yaml (+ cfg/terrain/<t>.yaml under env.terrain),
+cfg/robot/<r>.yaml (through robots.load), cfg/train/base.yaml, cfg/policy/<p>.yaml (a partial
+experiment: any of its top-level sections), then `--set key.path=value` overrides on the resolved
+dict. The resolved dict is what checkpoints carry; `experiment_from_dict` rebuilds the typed
+`ExperimentCfg` from it, so a checkpoint alone reproduces its configuration.
+
+Defaults here equal the YAML files in cfg/train and cfg/policy; the YAML files carry the comments
+on every free choice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from robots.configclass import (
+    ConfigError,
+    apply_override,
+    deep_merge,
+    from_dict,
+    load_yaml,
+    parse_override,
+    to_dict,
+)
+
+CFG_DIR = Path(__file__).resolve().parents[1] / "cfg"
+POLICY_TYPES = ("vision", "blind", "noisy")
+
+
+@dataclass
+class AlgorithmCfg:
+    """PPO hyper-parameters (rsl-rl's PPO arguments)."""
+
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95  # GAE lambda
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.01
+    learning_rate: float = 1.0e-3
+    max_grad_norm: float = 1.0
+    optimizer: Literal["adam", "adamw", "sgd", "rmsprop"] = "adam"
+    use_clipped_value_loss: bool = True
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    desired_kl: float = 0.01
+    normalize_advantage_per_mini_batch: bool = False
+
+
+@dataclass
+class EstimatorCfg:
+    """Velocity and return estimators, trained in the PPO update with their own optimisers."""
+
+    return_target: Literal["td_lambda", "mc"] = "td_lambda"
+    switch_period: int = 50  # T: the return window is n in [t, t+T]
+    lam: float = 0.95  # lambda of the return-estimator target (not GAE's)
+    beyond_rollout: Literal["truncate", "last_value"] = "truncate"
+    velocity_learning_rate: float = 1.0e-3
+    return_learning_rate: float = 1.0e-3
+    max_grad_norm: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.switch_period < 0:
+            raise ValueError(f"switch_period must be >= 0, got {self.switch_period}")
+
+
+@dataclass
+class TrainCfg:
+    """Runner settings (cfg/train/base.yaml)."""
+
+    num_steps_per_env: int = 24
+    max_iterations: int = 3000
+    save_interval: int = 50
+    precision: Literal["float32", "bf16"] = "float32"
+    check_for_nan: bool = True
+    logger: Literal["tensorboard"] = "tensorboard"
+    algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
+    estimators: EstimatorCfg = field(default_factory=EstimatorCfg)
+
+    def __post_init__(self) -> None:
+        for name in ("num_steps_per_env", "save_interval", "max_iterations"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+@dataclass
+class PolicyCfg:
+    """Which policy is trained and its networks (cfg/policy/<type>.yaml)."""
+
+    type: Literal["vision", "blind", "noisy"] = "vision"
+    actor_hidden_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
+    critic_hidden_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
+    terrain_encoder_dims: list[int] = field(default_factory=lambda: [128, 128, 64])
+    velocity_estimator_dims: list[int] = field(default_factory=lambda: [512, 256, 32])
+    return_estimator_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
+    activation: str = "elu"
+    init_noise_std: float = 1.0
+    obs_normalization: bool = False
+
+    @property
+    def uses_heightmap(self) -> bool:
+        return self.type != "blind"
+
+
+@dataclass
+class RunCfg:
+    """What is trained where: names, batch size, device, seed, output folder."""
+
+    robot: str = "g1"
+    terrain: str = "parkour"
+    num_envs: int = 4096
+    device: str = "cpu"
+    seed: int = 1
+    run_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
+
+
+@dataclass
+class ExperimentCfg:
+    """Everything one training run needs; `env` is an envs.config.EnvCfg, `robot` a robots RobotCfg."""
+
+    run: RunCfg
+    train: TrainCfg
+    policy: PolicyCfg
+    env: Any
+    robot: Any
+
+
+SECTIONS = ("run", "robot", "env", "train", "policy")
+
+
+def _env_cfg_class():
+    from envs.config import EnvCfg  # the env layer's dataclass (helper "env")
+
+    return EnvCfg
+
+
+def _robot_cfg_class(name: str):
+    import robots
+
+    return type(robots.load(name))
+
+
+def _choice_file(kind: str, name: str, cfg_dir: Path) -> Path:
+    path = cfg_dir / kind / f"{name}.yaml"
+    if not path.is_file():
+        valid = sorted(p.stem for p in (cfg_dir / kind).glob("*.yaml"))
+        raise ConfigError(f"unknown {kind} '{name}': no {path}; valid: {valid}")
+    return path
+
+
+def compose(
+    robot: str,
+    policy: str,
+    terrain: str = "parkour",
+    run: dict | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    cfg_dir: Path = CFG_DIR,
+) -> dict:
+    """Resolved experiment dict from the cfg/ files, the run settings and `--set` overrides (not yet validated)."""
+    import robots
+
+    if policy not in POLICY_TYPES:
+        raise ConfigError(f"unknown policy '{policy}'; valid: {list(POLICY_TYPES)}")
+    env = load_yaml(cfg_dir / "env" / "base.yaml")
+    env["terrain"] = deep_merge(env.get("terrain") or {}, load_yaml(_choice_file("terrain", terrain, cfg_dir)))
+    resolved = {
+        "run": to_dict(from_dict(RunCfg, {"robot": robot, "terrain": terrain, **(run or {})}, "run settings")),
+        "robot": to_dict(robots.load(robot)),
+        "env": env,
+        "train": load_yaml(cfg_dir / "train" / "base.yaml"),
+        "policy": {},
+    }
+    policy_file = _choice_file("policy", policy, cfg_dir)
+    partial = load_yaml(policy_file)
+    unknown = sorted(set(partial) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(f"{policy_file}: unknown top-level keys {unknown}; valid: {list(SECTIONS)}")
+    resolved = deep_merge(resolved, partial)
+    # defaults of the learning sections appear in the resolved dict, so every key can be --set
+    resolved["train"] = to_dict(from_dict(TrainCfg, resolved["train"], "cfg/train/base.yaml"))
+    resolved["policy"] = to_dict(from_dict(PolicyCfg, resolved["policy"], str(policy_file)))
+    if resolved["policy"]["type"] != policy:
+        raise ConfigError(f"{policy_file}: policy.type is '{resolved['policy']['type']}', expected '{policy}'")
+    resolved["env"] = to_dict(from_dict(_env_cfg_class(), resolved["env"], "cfg/env/base.yaml + terrain"))
+    for text in overrides:
+        path, value = parse_override(text)
+        resolved = apply_override(resolved, path, value, source=f"--set {text}")
+    return resolved
+
+
+def experiment_from_dict(resolved: dict, source: str = "<resolved configuration>") -> ExperimentCfg:
+    """Validate a resolved dict (after overrides, or from a checkpoint) into the typed `ExperimentCfg`."""
+    unknown = sorted(set(resolved) - set(SECTIONS))
+    missing = sorted(set(SECTIONS) - set(resolved))
+    if unknown or missing:
+        raise ConfigError(f"{source}: top-level keys must be {list(SECTIONS)}; unknown {unknown}, missing {missing}")
+    run = from_dict(RunCfg, resolved["run"], f"{source}: run")
+    return ExperimentCfg(
+        run=run,
+        train=from_dict(TrainCfg, resolved["train"], f"{source}: train"),
+        policy=from_dict(PolicyCfg, resolved["policy"], f"{source}: policy"),
+        env=from_dict(_env_cfg_class(), resolved["env"], f"{source}: env"),
+        robot=from_dict(_robot_cfg_class(run.robot), resolved["robot"], f"{source}: robot"),
+    )
+
+
+def learning_dict(train: TrainCfg, policy: PolicyCfg, **run: Any) -> dict:
+    """A resolved dict holding only the learning sections (for runs on a test env without envs/robots)."""
+    return {"run": to_dict(from_dict(RunCfg, run, "run settings")), "train": to_dict(train), "policy": to_dict(policy)}
+

@@ -1,0 +1,254 @@
+"""Networks of one VB-Com policy: actor (with velocity estimator and terrain encoder), critic, return estimator.
+
+Inference modules (`ActorCore`, `VelocityEstimator`, `ReturnEstimator`) take explicit tensors and are
+TorchScript-scriptable, so issue 5 can script the composite of two policies into one file. Each keeps its
+own observation normaliser (an empirical one when `obs_normalization` is on, else the identity) so that
+training, play and export apply exactly the same scaling.
+
+`VBComActor` wraps `ActorCore` in the model interface rsl-rl's PPO drives (forward on a TensorDict,
+Gaussian output distribution, log-probs, KL, normaliser updates). The critic is rsl-rl's own `MLPModel`.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+from tensordict import TensorDict
+
+from rsl_rl.models import MLPModel
+from rsl_rl.modules import MLP, EmpiricalNormalization
+from rsl_rl.modules.distribution import GaussianDistribution
+from rsl_rl.utils import resolve_nn_activation
+
+# Observation group names (docs/ARCHITECTURE.md, envs/parkour_env.py).
+PROPRIO, HISTORY, HEIGHTMAP, CRITIC = "proprio", "proprio_history", "heightmap", "critic"
+VELOCITY_DIM = 3
+
+
+@dataclass(frozen=True)
+class ObsDims:
+    """Sizes of the observation groups and the action; stored in checkpoints to rebuild and check a policy."""
+
+    proprio: int
+    proprio_history: int
+    heightmap: int
+    critic: int
+    num_actions: int
+
+    @staticmethod
+    def from_obs(obs: TensorDict, num_actions: int) -> ObsDims:
+        missing = [k for k in (PROPRIO, HISTORY, HEIGHTMAP, CRITIC) if k not in obs.keys()]
+        if missing:
+            raise ValueError(f"observation groups {missing} missing from the env; got {list(obs.keys())}")
+        return ObsDims(*(int(obs[k].shape[-1]) for k in (PROPRIO, HISTORY, HEIGHTMAP, CRITIC)), int(num_actions))
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+def _normalizer(dim: int, enabled: bool) -> nn.Module:
+    return EmpiricalNormalization(dim) if enabled else nn.Identity()
+
+
+class TerrainEncoder(nn.Module):
+    """Heightmap -> latent; `dims` lists every layer width, the last one being the latent size (ELU after each)."""
+
+    def __init__(self, input_dim: int, dims: list[int], activation: str = "elu") -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = input_dim
+        for d in dims:
+            layers += [nn.Linear(width, d), resolve_nn_activation(activation)]
+            width = d
+        self.net = nn.Sequential(*layers)
+        self.latent_dim = int(dims[-1])
+
+    def forward(self, heightmap: torch.Tensor) -> torch.Tensor:
+        return self.net(heightmap)
+
+
+class VelocityEstimator(nn.Module):
+    """Proprioceptive history (N, H*P) -> base linear velocity estimate v_{t+1} (N, 3)."""
+
+    def __init__(self, history_dim: int, hidden_dims: list[int], activation: str, obs_normalization: bool) -> None:
+        super().__init__()
+        self.normalizer = _normalizer(history_dim, obs_normalization)
+        self.mlp = MLP(history_dim, VELOCITY_DIM, hidden_dims, activation)
+
+    def forward(self, proprio_history: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.normalizer(proprio_history))
+
+
+class ReturnEstimator(nn.Module):
+    """Proprioceptive history (N, H*P) -> estimated lambda-return over the switch period (N,)."""
+
+    def __init__(self, history_dim: int, hidden_dims: list[int], activation: str, obs_normalization: bool) -> None:
+        super().__init__()
+        self.normalizer = _normalizer(history_dim, obs_normalization)
+        self.mlp = MLP(history_dim, 1, hidden_dims, activation)
+
+    def forward(self, proprio_history: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.normalizer(proprio_history)).squeeze(-1)
+
+    @torch.jit.unused
+    def update_normalization(self, proprio_history: torch.Tensor) -> None:
+        if isinstance(self.normalizer, EmpiricalNormalization):
+            self.normalizer.update(proprio_history)
+
+
+class ActorCore(nn.Module):
+    """Deterministic action mean from (proprio, proprio_history, heightmap).
+
+    Input to the MLP: [normalised proprio, detached velocity estimate (3), terrain latent] for a perceptive
+    policy, [normalised proprio, detached velocity estimate] for the blind one (its heightmap argument is
+    accepted and ignored, so both policies share one call signature).
+    """
+
+    def __init__(
+        self,
+        dims: ObsDims,
+        actor_hidden_dims: list[int],
+        velocity_hidden_dims: list[int],
+        terrain_encoder_dims: list[int],
+        uses_heightmap: bool,
+        activation: str,
+        obs_normalization: bool,
+    ) -> None:
+        super().__init__()
+        self.uses_heightmap = uses_heightmap
+        self.proprio_normalizer = _normalizer(dims.proprio, obs_normalization)
+        self.velocity_estimator = VelocityEstimator(dims.proprio_history, velocity_hidden_dims, activation,
+                                                    obs_normalization)
+        latent = dims.proprio + VELOCITY_DIM
+        if uses_heightmap:
+            self.heightmap_normalizer = _normalizer(dims.heightmap, obs_normalization)
+            self.terrain_encoder = TerrainEncoder(dims.heightmap, terrain_encoder_dims, activation)
+            latent += self.terrain_encoder.latent_dim
+        else:
+            self.heightmap_normalizer = nn.Identity()
+            self.terrain_encoder = nn.Identity()
+        self.mlp = MLP(latent, dims.num_actions, actor_hidden_dims, activation)
+
+    def forward(self, proprio: torch.Tensor, proprio_history: torch.Tensor, heightmap: torch.Tensor) -> torch.Tensor:
+        # The estimate is detached: the policy gradient must not train the velocity estimator.
+        velocity = self.velocity_estimator(proprio_history).detach()
+        parts = [self.proprio_normalizer(proprio), velocity]
+        if self.uses_heightmap:
+            parts.append(self.terrain_encoder(self.heightmap_normalizer(heightmap)))
+        return self.mlp(torch.cat(parts, dim=-1))
+
+
+class VBComActor(nn.Module):
+    """rsl-rl model interface around `ActorCore` with rsl-rl's Gaussian (state-independent std) distribution."""
+
+    is_recurrent: bool = False
+
+    def __init__(self, core: ActorCore, num_actions: int, init_noise_std: float = 1.0) -> None:
+        super().__init__()
+        self.core = core
+        self.distribution = GaussianDistribution(num_actions, init_std=init_noise_std)
+        self.distribution.init_mlp_weights(self.core.mlp)
+
+    # --- forward passes --------------------------------------------------------------------------
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        mean = self.core(obs[PROPRIO], obs[HISTORY], obs[HEIGHTMAP])
+        if stochastic_output:
+            self.distribution.update(mean)
+            return self.distribution.sample()
+        return mean
+
+    def estimate_velocity(self, proprio_history: torch.Tensor) -> torch.Tensor:
+        """Velocity estimate with gradients (for the estimator's own regression loss)."""
+        return self.core.velocity_estimator(proprio_history)
+
+    # --- parameters split between the PPO optimiser and the velocity-estimator optimiser ------------
+    def velocity_parameters(self) -> list[nn.Parameter]:
+        return list(self.core.velocity_estimator.parameters())
+
+    def policy_parameters(self) -> list[nn.Parameter]:
+        excluded = {id(p) for p in self.velocity_parameters()}
+        return [p for p in self.parameters() if id(p) not in excluded]
+
+    # --- rsl-rl model interface ----------------------------------------------------------------
+    def reset(self, dones=None, hidden_state=None) -> None:
+        pass
+
+    def get_hidden_state(self):
+        return None
+
+    def detach_hidden_state(self, dones=None) -> None:
+        pass
+
+    @property
+    def output_mean(self) -> torch.Tensor:
+        return self.distribution.mean
+
+    @property
+    def output_std(self) -> torch.Tensor:
+        return self.distribution.std
+
+    @property
+    def output_entropy(self) -> torch.Tensor:
+        return self.distribution.entropy
+
+    @property
+    def output_distribution_params(self) -> tuple[torch.Tensor, ...]:
+        return self.distribution.params
+
+    def get_output_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        return self.distribution.log_prob(outputs)
+
+    def get_kl_divergence(self, old_params, new_params) -> torch.Tensor:
+        return self.distribution.kl_divergence(old_params, new_params)
+
+    def update_normalization(self, obs: TensorDict) -> None:
+        """Update the empirical normalisers (no-op when normalisation is off) from a flat batch of observations."""
+        core = self.core
+        pairs = [(core.proprio_normalizer, obs[PROPRIO]), (core.velocity_estimator.normalizer, obs[HISTORY])]
+        if core.uses_heightmap:
+            pairs.append((core.heightmap_normalizer, obs[HEIGHTMAP]))
+        for normalizer, data in pairs:
+            if isinstance(normalizer, EmpiricalNormalization):
+                normalizer.update(data)
+
+    def as_jit(self) -> ActorCore:
+        """A detached copy of the deterministic actor, ready for torch.jit.script."""
+        return copy.deepcopy(self.core).cpu().eval()
+
+
+@dataclass
+class PolicyNetworks:
+    actor: VBComActor
+    critic: MLPModel
+    return_estimator: ReturnEstimator
+
+
+def build_core(policy_cfg, dims: ObsDims) -> ActorCore:
+    return ActorCore(
+        dims,
+        actor_hidden_dims=list(policy_cfg.actor_hidden_dims),
+        velocity_hidden_dims=list(policy_cfg.velocity_estimator_dims),
+        terrain_encoder_dims=list(policy_cfg.terrain_encoder_dims),
+        uses_heightmap=policy_cfg.uses_heightmap,
+        activation=policy_cfg.activation,
+        obs_normalization=policy_cfg.obs_normalization,
+    )
+
+
+def build_return_estimator(policy_cfg, dims: ObsDims) -> ReturnEstimator:
+    return ReturnEstimator(dims.proprio_history, list(policy_cfg.return_estimator_dims), policy_cfg.activation,
+                           policy_cfg.obs_normalization)
+
+
+def build_networks(policy_cfg, obs: TensorDict, dims: ObsDims) -> PolicyNetworks:
+    """All trainable networks of one policy from its `PolicyCfg` (vbcom.config) and the env's observation sizes."""
+    actor = VBComActor(build_core(policy_cfg, dims), dims.num_actions, policy_cfg.init_noise_std)
+    critic = MLPModel(
+        obs, {"critic": [CRITIC]}, "critic", 1,
+        hidden_dims=list(policy_cfg.critic_hidden_dims),
+        activation=policy_cfg.activation,
+        obs_normalization=policy_cfg.obs_normalization,
+    )
+    return PolicyNetworks(actor, critic, build_return_estimator(policy_cfg, dims))

@@ -1,0 +1,190 @@
+"""PPO that trains the velocity and return estimators in the same update as the policy.
+
+Single-stage training (paper, "State Estimation" and "Policy Return Estimation"):
+- the velocity estimator (inside the actor, its estimate fed to the policy detached) regresses
+  extras["next_base_lin_vel"], the base velocity after each step taken before any reset;
+- the return estimator (a separate network on the proprioceptive history only) regresses the
+  lambda-return over the switch period T built from GAE's returns (vbcom.return_targets), or the
+  Monte-Carlo target for the ablation.
+Each estimator has its own optimiser; both run the same epochs x minibatches schedule over the rollout
+as PPO, their losses reported as the mean over minibatches. PPO's own optimiser holds only the policy
+(actor without the velocity estimator) and the critic, so the estimators never touch the policy
+gradient and the policy loss never reaches the estimators.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+from itertools import chain
+from tensordict import TensorDict
+
+from rsl_rl.algorithms import PPO
+from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
+
+from vbcom.networks import HISTORY, ObsDims, ReturnEstimator, VBComActor, build_networks
+from vbcom.return_targets import compute_return_targets
+
+VELOCITY_TARGET_KEY = "next_base_lin_vel"
+
+
+class VBComPPO(PPO):
+    """rsl-rl PPO plus the two estimators (see module docstring)."""
+
+    actor: VBComActor
+
+    def __init__(
+        self,
+        actor: VBComActor,
+        critic,
+        storage,
+        return_estimator: ReturnEstimator,
+        *,
+        return_target: str = "td_lambda",
+        switch_period: int = 50,
+        return_lambda: float = 0.95,
+        beyond_rollout: str = "truncate",
+        velocity_learning_rate: float = 1e-3,
+        return_learning_rate: float = 1e-3,
+        estimator_max_grad_norm: float = 1.0,
+        optimizer: str = "adam",
+        learning_rate: float = 1e-3,
+        **ppo_kwargs,
+    ) -> None:
+        super().__init__(actor, critic, storage, optimizer=optimizer, learning_rate=learning_rate, **ppo_kwargs)
+        # PPO's optimiser: policy and critic only (the velocity estimator has its own).
+        self.optimizer = resolve_optimizer(optimizer)(
+            chain(self.actor.policy_parameters(), self.critic.parameters()), lr=learning_rate
+        )
+        self.return_estimator = return_estimator.to(self.device)
+        self.velocity_optimizer = resolve_optimizer(optimizer)(self.actor.velocity_parameters(),
+                                                               lr=velocity_learning_rate)
+        self.return_optimizer = resolve_optimizer(optimizer)(self.return_estimator.parameters(),
+                                                             lr=return_learning_rate)
+        self.return_target = return_target
+        self.switch_period = switch_period
+        self.return_lambda = return_lambda
+        self.beyond_rollout = beyond_rollout
+        self.estimator_max_grad_norm = estimator_max_grad_norm
+        steps, envs = storage.num_transitions_per_env, storage.num_envs
+        self.velocity_targets = torch.zeros(steps, envs, 3, device=self.device)
+        self.raw_rewards = torch.zeros(steps, envs, device=self.device)
+        self.return_targets = torch.zeros(steps, envs, device=self.device)
+
+    # --- rollout --------------------------------------------------------------------------------
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        if VELOCITY_TARGET_KEY not in extras:
+            raise KeyError(f"the env must return extras['{VELOCITY_TARGET_KEY}'] (N, 3), the velocity-estimator "
+                           f"target; got extras keys {sorted(extras)}")
+        step = self.storage.step
+        if step >= self.storage.num_transitions_per_env:
+            raise OverflowError("rollout buffer overflow: call update() before adding more transitions")
+        self.velocity_targets[step].copy_(extras[VELOCITY_TARGET_KEY])
+        self.raw_rewards[step].copy_(rewards.view(-1))
+        super().process_env_step(obs, rewards, dones, extras)
+
+    def compute_returns(self, obs: TensorDict) -> None:
+        """GAE (rsl-rl), then the return-estimator targets from the un-normalised returns G_n = A_n + V_n."""
+        super().compute_returns(obs)
+        st = self.storage
+        last_values = self.critic(obs).detach().squeeze(-1)
+        targets = compute_return_targets(
+            self.return_target,
+            returns=st.returns.squeeze(-1),
+            rewards=self.raw_rewards,
+            dones=st.dones.squeeze(-1),
+            last_values=last_values,
+            horizon=self.switch_period,
+            lam=self.return_lambda,
+            gamma=self.gamma,
+            beyond_rollout=self.beyond_rollout,
+        )
+        self.return_targets.copy_(targets)  # into the normal (non-inference) buffer used by the update
+
+    # --- update ---------------------------------------------------------------------------------
+    def update(self) -> dict[str, float]:
+        """Estimator epochs on the stored rollout, then rsl-rl's PPO update (which clears the storage)."""
+        estimator_losses = self.update_estimators()
+        loss_dict = super().update()
+        loss_dict.update(estimator_losses)
+        return loss_dict
+
+    def update_estimators(self) -> dict[str, float]:
+        st = self.storage
+        history = st.observations[HISTORY].flatten(0, 1)
+        velocity_targets = self.velocity_targets.flatten(0, 1)
+        return_targets = self.return_targets.flatten(0, 1).detach()
+        batch_size = history.shape[0]
+        minibatch = batch_size // self.num_mini_batches
+        autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
+                                  enabled=self.use_mixed_precision)
+        velocity_sum, return_sum, count = 0.0, 0.0, 0
+        for _ in range(self.num_learning_epochs):
+            order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
+            for i in range(self.num_mini_batches):
+                idx = order[i * minibatch : (i + 1) * minibatch]
+                with autocast:
+                    velocity = self.actor.estimate_velocity(history[idx])
+                    estimate = self.return_estimator(history[idx])
+                velocity_loss = (velocity.float() - velocity_targets[idx]).pow(2).mean()
+                return_loss = (estimate.float() - return_targets[idx]).pow(2).mean()
+                self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
+                self._step(self.return_optimizer, list(self.return_estimator.parameters()), return_loss)
+                velocity_sum += velocity_loss.item()
+                return_sum += return_loss.item()
+                count += 1
+        self.return_estimator.update_normalization(history)
+        return {"velocity_estimator": velocity_sum / count, "return_estimator": return_sum / count}
+
+    def _step(self, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], loss: torch.Tensor) -> None:
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.is_multi_gpu:
+            reduce_gradients_in_buckets(params, self.gpu_world_size, self.grad_reduce_bucket_mb)
+        nn.utils.clip_grad_norm_(params, self.estimator_max_grad_norm)
+        optimizer.step()
+        # leave no gradient behind: PPO's clip over actor.parameters() must not see estimator gradients
+        optimizer.zero_grad(set_to_none=True)
+
+    # --- modes, saving, distributed ----------------------------------------------------------------
+    def train_mode(self) -> None:
+        super().train_mode()
+        self.return_estimator.train()
+
+    def eval_mode(self) -> None:
+        super().eval_mode()
+        self.return_estimator.eval()
+
+    def save(self) -> dict:
+        saved = super().save()
+        saved["return_estimator_state_dict"] = self.return_estimator.state_dict()
+        saved["velocity_optimizer_state_dict"] = self.velocity_optimizer.state_dict()
+        saved["return_optimizer_state_dict"] = self.return_optimizer.state_dict()
+        saved["learning_rate"] = self.learning_rate
+        return saved
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        load_iteration = super().load(loaded_dict, load_cfg, strict)
+        self.return_estimator.load_state_dict(loaded_dict["return_estimator_state_dict"], strict=strict)
+        if load_cfg is None or load_cfg.get("optimizer"):
+            self.velocity_optimizer.load_state_dict(loaded_dict["velocity_optimizer_state_dict"])
+            self.return_optimizer.load_state_dict(loaded_dict["return_optimizer_state_dict"])
+            self.learning_rate = loaded_dict.get("learning_rate", self.learning_rate)
+        return load_iteration
+
+    def broadcast_parameters(self) -> None:
+        super().broadcast_parameters()
+        for tensor in self.return_estimator.state_dict().values():
+            torch.distributed.broadcast(tensor, src=0)
+
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> VBComPPO:
+        """Build networks, storage and algorithm from the runner's dict (vbcom.runner.rsl_rl_cfg)."""
+        from rsl_rl.storage import RolloutStorage
+
+        policy_cfg = cfg["vbcom"]["policy"]
+        dims = ObsDims.from_obs(obs, env.num_actions)
+        nets = build_networks(policy_cfg, obs, dims)
+        storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
+        alg_cfg = {k: v for k, v in cfg["algorithm"].items() if k != "class_name"}
+        return VBComPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
+                        multi_gpu_cfg=cfg["multi_gpu"], **alg_cfg)

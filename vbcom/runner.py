@@ -1,0 +1,112 @@
+"""On-policy runner for VB-Com: rsl-rl's loop with VBComPPO, self-describing checkpoints and torch.distributed.
+
+Differences from rsl-rl's OnPolicyRunner:
+- built from the resolved experiment dict (vbcom.config), which every checkpoint carries;
+- checkpoints (vbcom.checkpoint) add the return estimator, the estimators' optimisers, the
+  configuration and the observation sizes; `iter` counts completed iterations, so a resumed run
+  continues at the next index (rsl-rl stores the index of the last one and would repeat it);
+- resume checks robot, policy type and observation sizes against the configuration;
+- multi-process training on CPU (gloo) as well as CUDA (nccl).
+Logged to TensorBoard by rsl-rl's Logger: Train/mean_reward, Train/mean_episode_length, the env's
+extras["log"] entries (/terrain_level, /goals_reached, /collision_ratio, ...), Loss/velocity_estimator,
+Loss/return_estimator, the PPO losses and Perf/collection_time, Perf/learning_time.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
+
+from robots.configclass import from_dict, to_dict
+from vbcom.checkpoint import check_compatible, load_checkpoint, make_meta, save_checkpoint
+from vbcom.config import PolicyCfg, TrainCfg
+from vbcom.distributed import init_distributed
+from vbcom.networks import ObsDims
+
+
+def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
+    """The dict rsl-rl's runner and Logger read, with VBComPPO's constructor arguments."""
+    est = train.estimators
+    algorithm = dict(to_dict(train.algorithm))
+    algorithm.update(
+        class_name="vbcom.ppo:VBComPPO",
+        use_mixed_precision=train.precision == "bf16",
+        return_target=est.return_target,
+        switch_period=est.switch_period,
+        return_lambda=est.lam,
+        beyond_rollout=est.beyond_rollout,
+        velocity_learning_rate=est.velocity_learning_rate,
+        return_learning_rate=est.return_learning_rate,
+        estimator_max_grad_norm=est.max_grad_norm,
+    )
+    return {
+        "num_steps_per_env": train.num_steps_per_env,
+        "save_interval": train.save_interval,
+        "check_for_nan": train.check_for_nan,
+        "logger": train.logger,
+        "obs_groups": {"actor": ["proprio", "proprio_history", "heightmap"], "critic": ["critic"]},
+        "algorithm": algorithm,
+        "vbcom": {"policy": policy},
+    }
+
+
+class VBComRunner(OnPolicyRunner):
+    """See module docstring. `resolved` is the experiment dict (sections run, train, policy, and env/robot)."""
+
+    def __init__(self, env: VecEnv, resolved: dict, log_dir: str | Path | None = None, device: str = "cpu") -> None:
+        self.resolved = resolved
+        self.train_cfg = from_dict(TrainCfg, resolved["train"], "configuration: train")
+        self.policy_cfg = from_dict(PolicyCfg, resolved["policy"], "configuration: policy")
+        self._in_learn = False
+        super().__init__(env, rsl_rl_cfg(self.train_cfg, self.policy_cfg),
+                         str(log_dir) if log_dir is not None else None, device)
+        self.obs_dims = ObsDims.from_obs(self.env.get_observations(), self.env.num_actions)
+        self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)
+
+    def _configure_multi_gpu(self) -> None:
+        """Replace rsl-rl's CUDA-only set-up: gloo on CPU, nccl on CUDA, one env batch per process."""
+        info = init_distributed(self.device)
+        self.gpu_world_size = info.world_size
+        self.gpu_global_rank = info.global_rank
+        self.gpu_local_rank = info.local_rank
+        self.is_distributed = info.is_distributed
+        self.cfg["multi_gpu"] = (
+            {"global_rank": info.global_rank, "local_rank": info.local_rank, "world_size": info.world_size}
+            if info.is_distributed else None
+        )
+
+    @property
+    def iterations_done(self) -> int:
+        # inside learn() rsl-rl holds the index of the iteration just finished; outside, the next index
+        return self.current_learning_iteration + (1 if self._in_learn else 0)
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        if num_learning_iterations < 1:
+            raise ValueError(f"num_learning_iterations must be >= 1, got {num_learning_iterations}")
+        self._in_learn = True
+        try:
+            super().learn(num_learning_iterations, init_at_random_ep_len)
+        finally:
+            self._in_learn = False
+        self.current_learning_iteration += 1  # now the index of the next iteration to run
+
+    def save(self, path: str | Path, infos: dict | None = None) -> None:
+        save_checkpoint(path, self.alg.save(), self.resolved, self.meta, self.iterations_done, infos)
+        self.logger.save_model(str(path), self.iterations_done)
+
+    def load(self, path: str | Path, load_cfg: dict | None = None, strict: bool = True,
+             map_location: str | None = None) -> dict | None:
+        """Resume: models, normalisers, all optimisers and the iteration count; refuses a mismatched checkpoint."""
+        ckpt = load_checkpoint(path, map_location=map_location or self.device)
+        check_compatible(ckpt, self.meta, path)
+        if self.alg.load(ckpt, load_cfg, strict):
+            self.current_learning_iteration = int(ckpt["iter"])
+        return ckpt.get("infos")
+
+    def last_checkpoint(self) -> Path | None:
+        """The newest model_<it>.pt of this run's log folder."""
+        if self.logger.log_dir is None:
+            return None
+        found = sorted(Path(self.logger.log_dir).glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+        return found[-1] if found else None
