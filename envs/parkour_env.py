@@ -503,6 +503,29 @@ class ParkourEnv(VecEnv):
         aabb[:, g, 3:] = half
         self.backend.set_model_field("geom_aabb", aabb, ids)
 
+    def place_robots(self, env_ids, xy, yaw=None) -> None:
+        """Put robots `env_ids` at world `xy` (n, 2), heading `yaw` (n,) (default: towards their current
+        goal), in the default pose at standing height above their course's floor, at rest; their
+        course, goal index and episode counters are kept (scripted scenarios, tests, evaluation)."""
+        ids = _ids_tensor(env_ids, self.num_envs, self.device)
+        xy = torch.as_tensor(xy, dtype=torch.float32, device=self.device).reshape(len(ids), 2)
+        if yaw is None:
+            d = self.commands.current_goal()[ids] - xy
+            yaw = torch.atan2(d[:, 1], d[:, 0])
+        yaw = torch.as_tensor(yaw, dtype=torch.float32, device=self.device).reshape(len(ids))
+        n, a = len(ids), self.num_actions
+        qpos = np.zeros((n, self.model.nq))
+        qpos[:, 0:2] = xy.cpu().numpy()
+        qpos[:, 2] = self.floor_z[ids].cpu().numpy() + self.robot.init_height + self.cfg.init_state.height_offset
+        qpos[:, 3:7] = yaw_quat(yaw.cpu().double().numpy())
+        qpos[:, 7:7 + a] = self._default_np
+        ids_np = ids.cpu().numpy()
+        self.backend.reset(ids_np, qpos, np.zeros((n, self.model.nv)))
+        self._ctrl[ids_np] = self._default_np
+        self.obstacles.clear(ids)
+        self.last_joint_vel[ids] = 0.0
+        self._read_state()
+
     # ------------------------------------------------------------------ evaluation hooks
     def set_eval_mode(self, level: float = 1.0, terrain_type: str | None = None, record_episodes: bool = True) -> None:
         """Fix every robot on the row nearest `level` (TL in [0, 1]) and columns of `terrain_type`
