@@ -1,0 +1,16 @@
+# A tiny protocol for the demo and tests: seconds, not hours. Numbers from it are not the paper's.
+methods: [vbcom, vision, blind]
+noises: [forward]
+levels: [0.0, 1.0]
+terrains: [hurdle]
+repeats: 2
+episodes: 2
+terrain_level: 1.0
+max_episode_s: 2.0                       # 100 policy steps per episode
+seed: 0
+ablation: none
+alphas: [2.0, 0.5, 0.1, null]
+late_obstacle_step: null
+late_obstacle_distance: 1.0
+late_obstacle_size: [0.3, 0.6, 1.6]
+trace_steps: 100

@@ -1,0 +1,206 @@
+"""Evaluate VB-Com and its baselines under perception deficiency (the paper's protocol), or run an ablation.
+
+    python play.py --vision VISION.pt --blind BLIND.pt [--noisy NOISY.pt] [--cfg cfg/eval/paper.yaml]
+                   [--methods vbcom,vision,blind,noisy] [--noise gaussian,forward,lateral,floating,zero]
+                   [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
+                   [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
+                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard]
+
+Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
+figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent
+DEFAULT_CFG = REPO / "cfg" / "eval" / "paper.yaml"
+
+
+def _list(text, cast=str):
+    return [cast(x) for x in text.split(",") if x.strip()] if text is not None else None
+
+
+def _variant(text: str) -> tuple[str, str, str]:
+    if "=" not in text or "," not in text.split("=", 1)[1]:
+        raise argparse.ArgumentTypeError(f"--variant must look like LABEL=VISION.pt,BLIND.pt, got '{text}'")
+    label, paths = text.split("=", 1)
+    vision, blind = paths.split(",", 1)
+    return label, vision, blind
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--vision", help="vision policy checkpoint")
+    p.add_argument("--blind", help="blind policy checkpoint")
+    p.add_argument("--noisy", help="Noisy Perceptive baseline checkpoint")
+    p.add_argument("--cfg", default=str(DEFAULT_CFG), help="evaluation protocol YAML (cfg/eval/*.yaml)")
+    p.add_argument("--methods", help="comma list of vbcom, vision, blind, noisy")
+    p.add_argument("--noise", help="comma list of noise types")
+    p.add_argument("--levels", help="comma list of noise levels in [0, 1]")
+    p.add_argument("--terrains", help="comma list of gap, hurdle, obstacle, flat")
+    p.add_argument("--repeats", type=int)
+    p.add_argument("--episodes", type=int, help="episodes per setting (= num_envs of the batch)")
+    p.add_argument("--max-episode-s", type=float, help="episode length override, s")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--ablation", choices=["none", "alpha", "period"])
+    p.add_argument("--variant", action="append", type=_variant, default=[],
+                   help="period ablation: LABEL=VISION.pt,BLIND.pt (repeatable), e.g. RE(5)=v5.pt,b5.pt")
+    p.add_argument("--late-obstacle", type=int, metavar="STEP", help="drop an obstacle ahead of every robot at STEP")
+    p.add_argument("--alpha", type=float, help="VB-Com threshold alpha (default 0.5)")
+    p.add_argument("--no-threshold", action="store_true", help="VB-Com without G_th")
+    p.add_argument("--max-joint-speed", type=float, help="VB-Com joint-speed guard, rad/s")
+    p.add_argument("--out", default="runs/eval", help="output folder")
+    p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
+    p.add_argument("--export", help="also write the composite (vision + blind) as one TorchScript file here")
+    p.add_argument("--calibrate-guard", action="store_true",
+                   help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
+                        "joint speed on the evaluation terrains, clean perception) and exit")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def _load_checkpoints(args) -> dict:
+    from vbcom.checkpoint import load_policy
+
+    shared = {role: load_policy(getattr(args, role)) for role in ("vision", "blind", "noisy") if getattr(args, role)}
+    robots_found = {role: lp.robot for role, lp in shared.items()}
+    if len(set(robots_found.values())) > 1:
+        raise ValueError(f"checkpoints of different robots: {robots_found}; expected one robot for all")
+    return shared
+
+
+def _rule(args) -> dict:
+    rule = {}
+    if args.no_threshold:
+        rule["alpha"] = None
+    elif args.alpha is not None:
+        rule["alpha"] = args.alpha
+    if args.max_joint_speed is not None:
+        rule["max_joint_speed"] = args.max_joint_speed
+    return rule
+
+
+def method_specs(cfg, args) -> list:
+    """The evaluated variants: the configured methods, or the ablation's VB-Com variants."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.methods import MethodSpec
+
+    if cfg.ablation == "alpha":
+        return [MethodSpec("vbcom", label="w/o G_th" if a is None else f"alpha = {a}", rule={**_rule(args), "alpha": a})
+                for a in cfg.alphas]
+    if cfg.ablation == "period":
+        if not args.variant:
+            raise ValueError("--ablation period needs --variant LABEL=VISION.pt,BLIND.pt (one per trained period "
+                             "T in {1, 5, 50, 100} and one for the MC target)")
+        return [MethodSpec("vbcom", label=label, rule=_rule(args),
+                           checkpoints={"vision": load_policy(v), "blind": load_policy(b)})
+                for label, v, b in args.variant]
+    return [MethodSpec(kind, rule=_rule(args) if kind == "vbcom" else {}) for kind in cfg.methods]
+
+
+def _env_factory(shared: dict, specs: list, cfg):
+    import robots
+    from envs.parkour_env import ParkourEnv
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    pool = [shared.get(r) for r in ("vision", "noisy", "blind")] + [s.checkpoints.get("vision") for s in specs]
+    source = next((lp for lp in pool if lp is not None), None)
+    if source is None:
+        raise ValueError("no checkpoint given: pass --vision and/or --blind (and --noisy for the noisy baseline)")
+    env_cfg = eval_env_cfg(source.cfg, cfg)
+    robot = robots.load(source.robot)
+    return (lambda: ParkourEnv(env_cfg, robot, num_envs=cfg.episodes, device="cpu", seed=cfg.seed)), env_cfg
+
+
+def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
+    """99th percentile of the vision policy's largest joint speed per step (rad/s), clean perception."""
+    import torch
+    from tqdm import tqdm
+
+    from vbcom.evaluation.methods import MethodSpec, build_method
+    from vbcom.evaluation.runner import reseed
+
+    make_env, _ = _env_factory(shared, [], cfg)
+    env = make_env()
+    method = build_method(MethodSpec("vision"), shared, env.num_envs)
+    speeds = []
+    for terrain in tqdm(cfg.terrains, desc="calibrating guard", disable=not progress):
+        for repeat in range(cfg.repeats):
+            env.perception.set_noise("gaussian", 0.0)
+            reseed(env, cfg.seed * 1000 + repeat)
+            env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain)
+            obs, alive = env.get_observations(), torch.ones(env.num_envs, dtype=torch.bool)
+            for _ in range(env.max_episode_length):
+                obs, _, dones, _ = env.step(method.act(obs))
+                speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
+                alive &= ~dones.bool()
+                if not alive.any():
+                    break
+    s = np.concatenate(speeds)
+    result = {"max_joint_speed_p99": float(np.percentile(s, 99)), "p50": float(np.percentile(s, 50)),
+              "max": float(s.max()), "steps": int(s.size), "terrains": cfg.terrains, "repeats": cfg.repeats}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "guard.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def main(argv=None) -> dict:
+    from vbcom import plots
+    from vbcom.evaluation.protocol import load_eval_cfg
+    from vbcom.evaluation.report import write_reports
+    from vbcom.evaluation.runner import evaluate
+
+    args = build_parser().parse_args(argv)
+    overrides = {"methods": _list(args.methods), "noises": _list(args.noise), "levels": _list(args.levels, float),
+                 "terrains": _list(args.terrains), "repeats": args.repeats, "episodes": args.episodes,
+                 "seed": args.seed, "ablation": args.ablation, "late_obstacle_step": args.late_obstacle,
+                 "max_episode_s": args.max_episode_s}
+    cfg = load_eval_cfg(args.cfg, overrides)  # validates methods, noises, levels, terrains
+    out = Path(args.out)
+    shared = _load_checkpoints(args)
+    if args.calibrate_guard:
+        result = calibrate_guard(shared, cfg, out, not args.no_progress)
+        print(json.dumps(result, indent=2))
+        return {"guard": result}
+    specs = method_specs(cfg, args)
+    paths = {}
+    if args.export:
+        from vbcom.export import export_vbcom
+        from vbcom.vbcom_policy import VBComPolicy
+
+        if "vision" not in shared or "blind" not in shared:
+            raise ValueError("--export needs --vision and --blind")
+        paths["export"] = export_vbcom(VBComPolicy.from_loaded(shared["vision"], shared["blind"], **_rule(args)),
+                                       args.export)
+    make_env, env_cfg = _env_factory(shared, specs, cfg)
+    results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
+    num_goals = env_cfg.terrain.num_goals
+    ablation = cfg.ablation if cfg.ablation != "none" else None
+    paths.update(write_reports(results, out, num_goals, f"# {args.title}", ablation))
+    figs = out / "figures"
+    dt = env_cfg.policy_dt
+    if ablation:
+        paths["fig_ablation"] = plots.plot_ablation(results, figs / f"ablation_{ablation}.png", num_goals,
+                                                    f"ablation: {ablation}")
+    else:
+        paths["fig_noise"] = plots.plot_noise_levels(results, figs / "noise_levels.png", num_goals)
+        paths["fig_terrains"] = plots.plot_terrains(results, figs / "terrains.png", num_goals)
+    fig = plots.plot_returns(results, figs / "returns.png", cfg.trace_steps, dt)
+    if fig is not None:
+        paths["fig_returns"] = fig
+    print((out / "table.md").read_text())
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return {"paths": paths, "results": results}
+
+
+if __name__ == "__main__":
+    try:
+        main(sys.argv[1:])
+    except ValueError as err:  # bad input: a clear message, no traceback
+        sys.exit(f"play.py: error: {err}")

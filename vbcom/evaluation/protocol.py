@@ -1,0 +1,71 @@
+"""`EvalCfg`: the evaluation protocol (values in cfg/eval/paper.yaml and cfg/eval/smoke.yaml).
+
+The paper's protocol: every method x noise type x noise level x terrain x repeat runs `episodes` episodes
+side by side as one batch (num_envs = episodes) at the maximum terrain level. Methods that never read the
+heightmap (blind) run once per terrain and repeat, without noise: their row does not depend on the level.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+from envs.perception.noises import NOISES
+from robots.configclass import from_dict, load_yaml
+
+METHOD_KINDS = ("vbcom", "vision", "blind", "noisy")  # what each needs: see vbcom.evaluation.methods
+EVAL_TERRAINS = ("gap", "hurdle", "obstacle", "flat")
+ABLATIONS = ("none", "alpha", "period")
+
+
+def check_choice(what: str, value: str, valid) -> None:
+    if value not in valid:
+        raise ValueError(f"unknown {what} '{value}'; valid {what}s: {list(valid)}")
+
+
+@dataclass
+class EvalCfg:
+    methods: list[str] = field(default_factory=lambda: ["vbcom", "vision", "blind", "noisy"])
+    noises: list[str] = field(default_factory=lambda: ["gaussian", "forward", "lateral", "floating", "zero"])
+    levels: list[float] = field(default_factory=lambda: [0.0, 0.3, 0.7, 1.0])  # noise levels in [0, 1]
+    terrains: list[str] = field(default_factory=lambda: ["gap", "hurdle", "obstacle"])
+    repeats: int = 3  # independent repetitions (seeds) of every setting: mean +- std over these
+    episodes: int = 10  # episodes per setting, run as one batch (num_envs = episodes)
+    terrain_level: float = 1.0  # normalised terrain level of the evaluation courses (the paper: maximum)
+    max_episode_s: Optional[float] = None  # s; null = the checkpoint env's episode_length_s
+    seed: int = 0  # repeat r of every setting uses env seed `seed * 1000 + r`: the same courses for every method
+    ablation: str = "none"  # none | alpha (alphas below) | period (VB-Com pairs given to play.py --variant)
+    alphas: list[Optional[float]] = field(default_factory=lambda: [2.0, 0.5, 0.1, None])  # null = no threshold
+    # the late-obstacle scenario: an obstacle dropped `late_obstacle_distance` m ahead of every robot at
+    # `late_obstacle_step` policy steps (once per episode), felt before it is seen; off when null
+    late_obstacle_step: Optional[int] = None
+    late_obstacle_distance: float = 1.0  # m ahead along the heading
+    late_obstacle_size: list[float] = field(default_factory=lambda: [0.3, 0.6, 1.6])  # m (x, y, z) full size
+    trace_steps: int = 150  # steps of G_v / G_b / phase kept for the returns figure (150 = 3 s)
+
+    def __post_init__(self) -> None:
+        for m in self.methods:
+            check_choice("method", m, METHOD_KINDS)
+        for n in self.noises:
+            check_choice("noise type", n, sorted(NOISES))
+        for t in self.terrains:
+            check_choice("terrain", t, EVAL_TERRAINS)
+        check_choice("ablation", self.ablation, ABLATIONS)
+        for lv in self.levels:
+            if not 0.0 <= lv <= 1.0:
+                raise ValueError(f"noise level {lv} is outside [0, 1]; valid levels are 0.0 .. 1.0")
+        if not 0.0 <= self.terrain_level <= 1.0:
+            raise ValueError(f"terrain_level {self.terrain_level} is outside [0, 1]")
+        if self.repeats < 1 or self.episodes < 1:
+            raise ValueError(f"repeats and episodes must be >= 1, got {self.repeats}, {self.episodes}")
+        if not (self.methods and self.noises and self.levels and self.terrains):
+            raise ValueError("methods, noises, levels and terrains must each name at least one entry")
+        if len(self.late_obstacle_size) != 3:
+            raise ValueError("late_obstacle_size must be [x, y, z] in m")
+
+
+def load_eval_cfg(path: str | Path, overrides: dict | None = None) -> EvalCfg:
+    """EvalCfg from a YAML file, with `overrides` (CLI values) replacing its keys."""
+    data = load_yaml(path)
+    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    return from_dict(EvalCfg, data, str(path))

@@ -1,0 +1,72 @@
+"""`SettingRecorder`: per-step arrays of one evaluation setting (N episodes side by side), for vbcom.metrics.
+
+Every robot runs exactly one episode: steps after its first `done` (the env auto-resets it) are recorded as
+inactive and never counted. Values must be the episode's own, taken before any auto-reset (goals reached
+so far, including a goal reached on the final step).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+TRACE_KEYS = ("g_v", "g_b", "g_v_smooth", "g_th", "use_vision")
+
+
+class SettingRecorder:
+    def __init__(self, num_envs: int, device="cpu"):
+        self.num_envs = num_envs
+        self.alive = torch.ones(num_envs, dtype=torch.bool, device=device)
+        self.failed = torch.zeros(num_envs, dtype=torch.bool, device=device)
+        self._steps: dict[str, list[torch.Tensor]] = {k: [] for k in ("reward", "goals", "collision", "speed", "active")}
+        self._trace: dict[str, list[torch.Tensor]] = {k: [] for k in TRACE_KEYS}
+
+    @property
+    def all_done(self) -> bool:
+        return not bool(self.alive.any())
+
+    def step(self, reward, goals, collision, speed, done, failed, diagnostics=None) -> None:
+        """One policy step for all robots: (N,) tensors; `failed` marks episodes ending by failure now."""
+        active = self.alive.clone()
+        for key, value in (("reward", reward), ("goals", goals), ("collision", collision), ("speed", speed),
+                           ("active", active)):
+            self._steps[key].append(value.detach().reshape(-1).clone())
+        self.failed |= active & failed.reshape(-1).bool()
+        self.alive &= ~done.reshape(-1).bool()
+        if diagnostics is not None:
+            for key in TRACE_KEYS:
+                self._trace[key].append(diagnostics[key].detach().reshape(-1).float().clone())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The recorded (S, N) arrays and `failed` (N,), as vbcom.metrics.setting_metrics expects them."""
+        if not self._steps["reward"]:
+            raise RuntimeError("no step was recorded")
+        out = {k: torch.stack(v).cpu().numpy() for k, v in self._steps.items()}
+        out["active"] = out["active"].astype(bool)
+        out["collision"] = out["collision"].astype(bool)
+        out["failed"] = self.failed.cpu().numpy()
+        return out
+
+    def trace(self) -> dict[str, np.ndarray] | None:
+        """(S, N) arrays of the switching diagnostics (VB-Com only), else None."""
+        if not self._trace["g_v"]:
+            return None
+        out = {k: torch.stack(v).cpu().numpy() for k, v in self._trace.items()}
+        out["active"] = torch.stack(self._steps["active"]).cpu().numpy().astype(bool)
+        return out
+
+
+def pool(records: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Concatenate settings along the episode axis (padding shorter ones with inactive steps)."""
+    steps = max(r["reward"].shape[0] for r in records)
+    out = {}
+    for key in ("reward", "goals", "collision", "speed", "active"):
+        parts = []
+        for r in records:
+            a = r[key]
+            pad = np.zeros((steps - a.shape[0], a.shape[1]), dtype=a.dtype)
+            if key == "goals" and a.shape[0]:
+                pad = np.repeat(a[-1:], steps - a.shape[0], axis=0)  # counts stay at their last value
+            parts.append(np.concatenate([a, pad], axis=0))
+        out[key] = np.concatenate(parts, axis=1)
+    out["failed"] = np.concatenate([r["failed"] for r in records])
+    return out

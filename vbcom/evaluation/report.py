@@ -1,0 +1,133 @@
+"""Evaluation results -> the paper's tables (Markdown), results.json and results.csv.
+
+A `SettingResult` is one (method label, terrain, noise, level, repeat) batch of episodes. Tables pool the
+episodes of the terrains (and, for Table I, of the noise types) of one repeat, compute the metrics on the
+pool, then take mean +- std over repeats. Methods that ignore the heightmap have noise "none", level None.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from vbcom.evaluation.recorder import pool
+from vbcom.metrics import METRICS, aggregate, setting_metrics
+
+METRIC_TITLES = {
+    "goals_completed": "Goals Completed(%)", "episode_reward": "Rewards", "average_velocity": "Average Velocity",
+    "fail_rate": "Fail Rate", "collision_steps": "Collision Steps(%)", "reach_steps": "Reach Steps",
+}
+ABLATION_METRICS = ("goals_completed", "collision_steps", "reach_steps")  # Tables II and III
+
+
+@dataclass
+class SettingResult:
+    label: str  # method label in tables ("VB-Com", "Vision", "alpha = 0.5", ...)
+    kind: str  # vbcom | vision | blind | noisy
+    terrain: str
+    noise: str  # a noise type, or "none" for methods without a heightmap
+    level: Optional[float]
+    repeat: int
+    arrays: dict = field(repr=False)
+    trace: Optional[dict] = field(default=None, repr=False)
+
+
+def grouped_metrics(results: list[SettingResult], key, num_goals: int) -> dict:
+    """{key(result): {metric: (mean, std)}}: pooled per repeat within a group, then over repeats."""
+    groups: dict = defaultdict(lambda: defaultdict(list))
+    for r in results:
+        groups[key(r)][r.repeat].append(r.arrays)
+    out = {}
+    for k, by_repeat in groups.items():
+        per_repeat = [setting_metrics(**pool(recs), num_goals=num_goals) for _, recs in sorted(by_repeat.items())]
+        out[k] = aggregate(per_repeat)
+    return out
+
+
+def _fmt(mean_std, digits=2) -> str:
+    mean, std = mean_std
+    if math.isnan(mean):
+        return "n/a"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _level_name(level: Optional[float]) -> str:
+    return "any" if level is None else f"{round(100 * level):d}% noise"
+
+
+def table_one(results: list[SettingResult], num_goals: int, noise: Optional[str] = None) -> str:
+    """Table I layout: noise level | method | the six metrics; pooled over noise types unless `noise`."""
+    chosen = [r for r in results if noise is None or r.noise in (noise, "none")]
+    stats = grouped_metrics(chosen, lambda r: (r.level, r.label), num_goals)
+    head = "| Noise Level | Method | " + " | ".join(METRIC_TITLES[m] for m in METRICS) + " |"
+    lines = [head, "|" + "---|" * (len(METRICS) + 2)]
+    levels = sorted({lv for lv, _ in stats if lv is not None}) + ([None] if any(lv is None for lv, _ in stats) else [])
+    for lv in levels:
+        for (slv, label), m in stats.items():
+            if slv == lv:
+                lines.append(f"| {_level_name(lv)} | {label} | " + " | ".join(_fmt(m[k]) for k in METRICS) + " |")
+    return "\n".join(lines)
+
+
+def ablation_table(results: list[SettingResult], num_goals: int, title: str) -> str:
+    """Tables II / III layout: one row per variant, pooled over every noise setting and terrain."""
+    stats = grouped_metrics(results, lambda r: r.label, num_goals)
+    lines = [f"| {title} | " + " | ".join(METRIC_TITLES[m] for m in ABLATION_METRICS) + " |",
+             "|" + "---|" * (len(ABLATION_METRICS) + 1)]
+    for label, m in stats.items():
+        lines.append(f"| {label} | " + " | ".join(_fmt(m[k]) for k in ABLATION_METRICS) + " |")
+    return "\n".join(lines)
+
+
+def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]:
+    """One row per setting (terrain x noise x level x repeat) with its six metrics."""
+    rows = []
+    for r in results:
+        row = {"method": r.label, "kind": r.kind, "terrain": r.terrain, "noise": r.noise,
+               "level": r.level, "repeat": r.repeat, "episodes": int(r.arrays["failed"].shape[0])}
+        row.update(setting_metrics(**r.arrays, num_goals=num_goals))
+        rows.append(row)
+    return rows
+
+
+def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, header: str,
+                  ablation: Optional[str] = None) -> dict[str, Path]:
+    """table.md, results.json, results.csv in `out_dir`; returns their paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    noises = sorted({r.noise for r in results if r.noise != "none"})
+    parts = [header, ""]
+    if ablation:
+        title = {"alpha": "Threshold", "period": "Return estimator"}.get(ablation, ablation)
+        parts += [f"## Ablation: {ablation}", "", ablation_table(results, num_goals, title), ""]
+    else:
+        parts += ["## Table I (pooled over noise types and terrains)", "", table_one(results, num_goals), ""]
+        for n in noises:
+            parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
+    paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
+    paths["table"].write_text("\n".join(parts))
+    rows = per_setting_rows(results, num_goals)
+    summary = grouped_metrics(results, lambda r: (r.label, r.noise, r.level), num_goals)
+    payload = {
+        "header": header,
+        "settings": rows,
+        "summary": [{"method": k[0], "noise": k[1], "level": k[2],
+                     **{m: {"mean": v[m][0], "std": v[m][1]} for m in METRICS}} for k, v in summary.items()],
+    }
+    paths["json"].write_text(json.dumps(payload, indent=2, default=_json_default, allow_nan=True))
+    with open(paths["csv"], "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return paths
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

@@ -1,0 +1,119 @@
+"""Run the evaluation protocol on the real environment: every setting as one batch of episodes.
+
+A setting (method, terrain, noise, level, repeat) fixes every robot on the evaluation row (terrain level
+`EvalCfg.terrain_level`) and the columns of one terrain type, sets the evaluation noise, reseeds the env
+(seed * 1000 + repeat: the same spawns and commands for every method), resets, and steps until every
+robot has finished one episode. Per-step values are recorded as the episode's own (taken before the env's
+auto-reset): goals reached, collision, base speed, reward, failure.
+"""
+from __future__ import annotations
+
+import copy
+from typing import Callable, Optional
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from envs.config import EnvCfg
+from robots.configclass import from_dict
+from vbcom.evaluation.methods import MethodSpec, build_method
+from vbcom.evaluation.protocol import EvalCfg
+from vbcom.evaluation.recorder import SettingRecorder
+from vbcom.evaluation.report import SettingResult
+
+
+def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
+    """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum,
+    the actor heightmap on (the composite needs it), the protocol's episode length."""
+    env = copy.deepcopy(train_cfg["env"])
+    env["perception"] = {**env.get("perception", {}), "mode": "eval", "eval_noise": "gaussian", "eval_level": 0.0}
+    env["curriculum"] = False
+    env["heightmap_enabled"] = True
+    groups = env.setdefault("observations", {}).setdefault("actor_groups", ["proprio", "heightmap"])
+    if "heightmap" not in groups:
+        env["observations"]["actor_groups"] = list(groups) + ["heightmap"]
+    if eval_cfg.max_episode_s is not None:
+        env["episode_length_s"] = float(eval_cfg.max_episode_s)
+    return from_dict(EnvCfg, env, "evaluation env (checkpoint config)")
+
+
+def reseed(env, seed: int) -> None:
+    """Restart every random stream of the env so that a setting does not depend on what ran before."""
+    env.np_rng = np.random.default_rng(seed)
+    env.generator.manual_seed(seed)
+    env.perception.generator.manual_seed(seed + 1)
+
+
+class StepProbe:
+    """The episode's own per-step values around one `env.step` (before the auto-reset of done robots)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def before(self) -> None:
+        m = self.env.metrics
+        self.collisions = m.collision_steps.clone()
+        self.speed_sum = m.speed_sum.clone()
+
+    def after(self, rewards, dones, extras) -> dict:
+        env, m = self.env, self.env.metrics
+        collisions = m.collision_steps.clone()
+        speed_sum = m.speed_sum.clone()
+        goals = env.commands.goal_idx.clone()
+        failed = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+        ep = extras.get("episode_metrics")
+        if ep is not None:  # robots that finished: the counters were reset, use the closed episode's values
+            ids = ep["env_id"]
+            collisions[ids] = ep["collision_steps"]
+            speed_sum[ids] = ep["mean_velocity"] * ep["episode_steps"].float()
+            goals[ids] = ep["goals_reached"].to(goals.dtype)
+            failed[ids] = ep["fell"].bool()
+        return {"reward": rewards, "goals": goals, "collision": (collisions - self.collisions) > 0,
+                "speed": speed_sum - self.speed_sum, "done": dones.bool(), "failed": failed}
+
+
+def run_setting(env, method, cfg: EvalCfg, terrain: str, noise: str, level: float, seed: int) -> SettingRecorder:
+    """One batch of episodes (num_envs = episodes) of `method` at one setting."""
+    env.perception.set_noise(noise, level)
+    reseed(env, seed)
+    env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain, record_episodes=True)
+    method.reset(None)
+    obs = env.get_observations()
+    rec = SettingRecorder(env.num_envs, env.device)
+    probe = StepProbe(env)
+    for step in range(env.max_episode_length + 1):
+        actions = method.act(obs)
+        probe.before()
+        obs, rewards, dones, extras = env.step(actions)
+        rec.step(**probe.after(rewards, dones, extras), diagnostics=method.diagnostics())
+        done_ids = dones.nonzero(as_tuple=False).flatten()
+        if done_ids.numel():
+            method.reset(done_ids)
+        if cfg.late_obstacle_step is not None and step + 1 == cfg.late_obstacle_step:
+            env.drop_obstacle(rec.alive.nonzero(as_tuple=False).flatten(), cfg.late_obstacle_distance,
+                              cfg.late_obstacle_size)
+        if rec.all_done:
+            break
+    env.pop_episode_metrics()
+    return rec
+
+
+def settings_of(cfg: EvalCfg, spec: MethodSpec, uses_heightmap: bool) -> list[tuple[str, str, Optional[float], int]]:
+    """(terrain, noise, level, repeat) of one method; a method without a heightmap runs once, noise 'none'."""
+    noise_levels = [(n, lv) for n in cfg.noises for lv in cfg.levels] if uses_heightmap else [("none", None)]
+    return [(t, n, lv, r) for t in cfg.terrains for (n, lv) in noise_levels for r in range(cfg.repeats)]
+
+
+def evaluate(cfg: EvalCfg, specs: list[MethodSpec], shared: dict, make_env: Callable[[], object],
+             progress: bool = True) -> list[SettingResult]:
+    """Every setting of every method; `shared` maps roles to LoadedPolicy; `make_env()` builds the env."""
+    env = make_env()
+    methods = [(spec, build_method(spec, shared, env.num_envs)) for spec in specs]
+    jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
+    results = []
+    for spec, method, (terrain, noise, level, repeat) in tqdm(jobs, desc="evaluation", disable=not progress):
+        rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
+                          level if level is not None else 0.0, seed=cfg.seed * 1000 + repeat)
+        results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, rec.arrays(), rec.trace()))
+    return results

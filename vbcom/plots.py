@@ -1,0 +1,147 @@
+"""PNG figures of an evaluation (matplotlib, Agg): returns with the policy phase, metrics against noise
+level, per-terrain comparison, ablation bars, and training curves from TensorBoard logs."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vbcom.evaluation.report import ABLATION_METRICS, METRIC_TITLES, SettingResult, grouped_metrics  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def pick_trace(results: list[SettingResult], steps: int) -> Optional[tuple[dict, str]]:
+    """A window of `steps` steps from the VB-Com episode with the most switches (highest noise level first),
+    starting shortly before its first switch to blind. None when no VB-Com trace was recorded."""
+    runs = [r for r in results if r.trace is not None]
+    if not runs:
+        return None
+    best = max(runs, key=lambda r: (r.level or 0.0, int(np.abs(np.diff(r.trace["use_vision"], axis=0)).sum())))
+    tr = best.trace
+    switches = np.abs(np.diff(tr["use_vision"], axis=0)).sum(axis=0)
+    env = int(np.argmax(switches))
+    active = tr["active"][:, env]
+    length = int(active.sum())
+    blind_steps = np.flatnonzero(tr["use_vision"][:length, env] < 0.5)
+    start = max(0, int(blind_steps[0]) - steps // 3) if blind_steps.size else 0
+    stop = min(length, start + steps)
+    window = {k: tr[k][start:stop, env] for k in ("g_v", "g_b", "g_v_smooth", "g_th", "use_vision")}
+    window["start"] = start
+    title = f"{best.label}, {best.terrain}, {best.noise} noise {round(100 * (best.level or 0))}%, episode {env}"
+    return window, title
+
+
+def plot_returns(results: list[SettingResult], path: Path, steps: int, dt: float) -> Optional[Path]:
+    """Estimated returns G_v, G_b (smoothed G_v, G_th) with the policy phase (1 = vision, 0 = blind)."""
+    picked = pick_trace(results, steps)
+    if picked is None:
+        return None
+    w, title = picked
+    t = (w["start"] + np.arange(len(w["g_v"]))) * dt
+    fig, (ax, axp) = plt.subplots(2, 1, figsize=(8, 5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    ax.plot(t, w["g_v"], label="G_v (vision estimator)", color="tab:blue", alpha=0.5)
+    ax.plot(t, w["g_v_smooth"], label="G_v smoothed (5 steps)", color="tab:blue")
+    ax.plot(t, w["g_b"], label="G_b (blind estimator)", color="tab:orange")
+    if np.isfinite(w["g_th"]).any():
+        ax.plot(t, w["g_th"], label="G_th", color="tab:gray", linestyle="--")
+    ax.set_ylabel("estimated return")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=9)
+    axp.step(t, w["use_vision"], where="post", color="k")
+    axp.set_yticks([0, 1], ["blind", "vision"])
+    axp.set_xlabel("time (s)")
+    return _save(fig, path)
+
+
+def plot_noise_levels(results: list[SettingResult], path: Path, num_goals: int) -> Path:
+    """Goals completed and collision steps against noise level, per method (pooled over noise types)."""
+    stats = grouped_metrics(results, lambda r: (r.label, r.level), num_goals)
+    labels = list(dict.fromkeys(k[0] for k in stats))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, metric in zip(axes, ("goals_completed", "collision_steps")):
+        for label in labels:
+            pts = sorted((lv, m[metric]) for (lb, lv), m in stats.items() if lb == label and lv is not None)
+            flat = [m[metric] for (lb, lv), m in stats.items() if lb == label and lv is None]
+            if pts:
+                lv, ms = zip(*pts)
+                ax.errorbar(100 * np.array(lv), [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o",
+                            capsize=3, label=label)
+            elif flat:  # no heightmap: one value for every level
+                ax.axhline(flat[0][0], linestyle="--", label=f"{label} (no heightmap)", color="tab:gray")
+        ax.set_xlabel("noise level (%)")
+        ax.set_ylabel(METRIC_TITLES[metric])
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_terrains(results: list[SettingResult], path: Path, num_goals: int) -> Path:
+    """Goals completed per terrain and method, at the highest evaluated noise level (and the blind runs)."""
+    top = max((r.level for r in results if r.level is not None), default=None)
+    chosen = [r for r in results if r.level is None or r.level == top]
+    stats = grouped_metrics(chosen, lambda r: (r.terrain, r.label), num_goals)
+    terrains = list(dict.fromkeys(k[0] for k in stats))
+    labels = list(dict.fromkeys(k[1] for k in stats))
+    width = 0.8 / max(len(labels), 1)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, label in enumerate(labels):
+        vals = [stats.get((t, label), {"goals_completed": (np.nan, 0.0)})["goals_completed"] for t in terrains]
+        ax.bar(np.arange(len(terrains)) + i * width, [v[0] for v in vals], width, yerr=[v[1] for v in vals],
+               capsize=3, label=label)
+    ax.set_xticks(np.arange(len(terrains)) + width * (len(labels) - 1) / 2, terrains)
+    ax.set_ylabel(METRIC_TITLES["goals_completed"])
+    ax.set_title(f"per terrain, noise level {round(100 * (top or 0))}%", fontsize=9)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_ablation(results: list[SettingResult], path: Path, num_goals: int, title: str) -> Path:
+    """Bars of the ablation metrics (Tables II / III) per variant."""
+    stats = grouped_metrics(results, lambda r: r.label, num_goals)
+    fig, axes = plt.subplots(1, len(ABLATION_METRICS), figsize=(12, 3.5))
+    names = list(stats)
+    for ax, metric in zip(axes, ABLATION_METRICS):
+        ax.bar(names, [stats[n][metric][0] for n in names], yerr=[stats[n][metric][1] for n in names], capsize=3)
+        ax.set_title(METRIC_TITLES[metric], fontsize=9)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=8)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def plot_training_curves(log_dirs: dict[str, Path], path: Path,
+                         tags=("terrain_level", "return_estimator")) -> Optional[Path]:
+    """Scalars whose TensorBoard tag contains each of `tags` (e.g. terrain level, estimator loss), one line
+    per run (label -> log dir). None when no matching scalar was found."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    series = {tag: {} for tag in tags}
+    for label, log_dir in log_dirs.items():
+        acc = EventAccumulator(str(log_dir))
+        acc.Reload()
+        for name in acc.Tags().get("scalars", []):
+            for tag in tags:
+                if tag in name.lower():
+                    events = acc.Scalars(name)
+                    series[tag][f"{label}: {name}"] = ([e.step for e in events], [e.value for e in events])
+    if not any(series.values()):
+        return None
+    fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4), squeeze=False)
+    for ax, tag in zip(axes[0], tags):
+        for name, (x, y) in series[tag].items():
+            ax.plot(x, y, label=name)
+        ax.set_xlabel("iteration")
+        ax.set_title(tag, fontsize=9)
+        if series[tag]:
+            ax.legend(fontsize=7)
+    return _save(fig, path)
