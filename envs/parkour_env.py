@@ -265,6 +265,21 @@ class ParkourEnv(VecEnv):
         """(N,) normalised terrain level TL in [0, 1] of each robot's tile."""
         return self.terrain_levels_table[self.terrain_rows]
 
+    def seed_everything(self, seed: int) -> None:
+        """Reseed every generator the env draws from and start the next `reset()` afresh (initial
+        tiles, no curriculum step): afterwards `reset()` and the steps that follow are a function of
+        `seed` and the actions only. Startup domain randomisation (friction, mass, CoM) is kept."""
+        self.seed = int(seed)
+        self.np_rng = np.random.default_rng(self.seed)
+        self.generator.manual_seed(self.seed)
+        self.perception.generator.manual_seed(self.seed + 1)
+        self.domain_rand.rng = np.random.default_rng(self.seed + 2)
+        self.common_step_counter = 0
+        if self.eval_tiles is None:
+            self.terrain_rows, self.terrain_cols = initial_tiles(self.num_envs, self.cfg.terrain, self.generator,
+                                                                 self.device)
+        self._first_reset = True
+
     # ------------------------------------------------------------------ VecEnv API
     def get_observations(self) -> TensorDict:
         return self.obs_buf
