@@ -1,0 +1,129 @@
+"""play.py end to end on the real env with tiny untrained checkpoints; export equality on a real rollout;
+bad input. Episodes are cut to a fraction of a second to keep the suite fast."""
+import csv
+import json
+
+import pytest
+import torch
+
+import play
+
+SMALL = ["policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32]", "policy.terrain_encoder_dims=[16,8]",
+         "policy.velocity_estimator_dims=[16]", "policy.return_estimator_dims=[16]",
+         "env.terrain.num_rows=2", "env.terrain.num_cols=4", "env.terrain.max_init_level=1",
+         "env.terrain.terrain_proportions={gap: 0.25, hurdle: 0.25, obstacle: 0.25, flat: 0.25}"]
+
+
+def _tiny_checkpoint(robot, kind, path, seed):
+    """An untrained checkpoint written by the real runner (iteration 0)."""
+    from envs.parkour_env import ParkourEnv
+    from vbcom.config import compose, experiment_from_dict
+    from vbcom.runner import VBComRunner
+
+    resolved = compose(robot, kind, run={"num_envs": 2}, overrides=SMALL)
+    exp = experiment_from_dict(resolved)
+    torch.manual_seed(seed)
+    VBComRunner(ParkourEnv(exp.env, exp.robot, num_envs=2, seed=0), resolved, log_dir=None).save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ckpt")
+    return {kind: _tiny_checkpoint("g1", kind, out / f"{kind}.pt", seed) for seed, kind in enumerate(("vision", "blind"))}
+
+
+def _args(ck, out, *extra):
+    return ["--vision", str(ck["vision"]), "--blind", str(ck["blind"]), "--cfg", "cfg/eval/smoke.yaml",
+            "--max-episode-s", "0.4", "--repeats", "1", "--out", str(out), "--no-progress", *extra]
+
+
+def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints, tmp_path):
+    res = play.main(_args(checkpoints, tmp_path / "a"))
+    a = tmp_path / "a"
+    for name in ("table.md", "results.json", "results.csv", "figures/noise_levels.png", "figures/terrains.png",
+                 "figures/returns.png"):
+        assert (a / name).is_file(), name
+    rows = list(csv.DictReader(open(a / "results.csv")))
+    # smoke: hurdle x forward x levels {0, 1} x 1 repeat for vbcom and vision (2 each), blind once (no heightmap)
+    assert sorted((r["method"], r["level"]) for r in rows) == [
+        ("Blind", ""), ("VB-Com", "0.0"), ("VB-Com", "1.0"), ("Vision", "0.0"), ("Vision", "1.0")]
+    assert all(r["episodes"] == "2" for r in rows)
+    table = (a / "table.md").read_text()
+    assert "| 100% noise | VB-Com |" in table and "| Goals Completed(%) |" in table
+    play.main(_args(checkpoints, tmp_path / "b"))
+    first = json.loads((a / "results.json").read_text())["settings"]
+    second = json.loads((tmp_path / "b" / "results.json").read_text())["settings"]
+    assert first == second  # same seed, same numbers
+    assert len(res["results"]) == 5
+
+
+def test_alpha_ablation_rows(checkpoints, tmp_path):
+    play.main(_args(checkpoints, tmp_path, "--ablation", "alpha", "--levels", "1.0"))
+    table = (tmp_path / "table.md").read_text()
+    for label in ("alpha = 2.0", "alpha = 0.5", "alpha = 0.1", "w/o G_th"):
+        assert f"| {label} |" in table
+    assert (tmp_path / "figures" / "ablation_alpha.png").is_file()
+
+
+def test_exported_composite_matches_on_a_real_rollout(checkpoints, tmp_path):
+    import robots
+    from envs.parkour_env import ParkourEnv
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+    from vbcom.export import export_vbcom, load_exported
+    from vbcom.vbcom_policy import VBComPolicy
+
+    vision, blind = load_policy(checkpoints["vision"]), load_policy(checkpoints["blind"])
+    policy = VBComPolicy.from_loaded(vision, blind, num_envs=2, period=5, alpha=0.01)
+    scripted = load_exported(export_vbcom(policy, tmp_path / "vbcom.pt"))
+    env = ParkourEnv(eval_env_cfg(vision.cfg, EvalCfg(max_episode_s=1.0)), robots.load("g1"), num_envs=2, seed=3)
+    env.perception.set_noise("forward", 0.7)
+    env.set_eval_mode(1.0, "hurdle")
+    obs = env.get_observations()
+    chosen = []
+    with torch.no_grad():
+        for _ in range(200):
+            args = (obs["proprio"], obs["proprio_history"], obs["heightmap"])
+            a_py, a_ts = policy(*args), scripted(*args)
+            assert torch.allclose(a_py, a_ts, atol=1e-5)
+            assert torch.equal(policy.diagnostics()["use_vision"], scripted.diagnostics()["use_vision"])
+            chosen.append(policy.diagnostics()["use_vision"].clone())
+            obs, _, dones, _ = env.step(a_py)
+            ids = dones.nonzero(as_tuple=False).flatten()
+            if ids.numel():
+                policy.reset(ids)
+                scripted.reset(ids)
+    chosen = torch.stack(chosen)
+    assert chosen.any() and not chosen.all()  # both policies acted during the rollout
+
+
+@pytest.mark.parametrize("flag, value, message", [
+    ("--methods", "vbcom,telepathy", "unknown method 'telepathy'; valid methods: \\['vbcom', 'vision', 'blind', 'noisy'\\]"),
+    ("--noise", "fog", "unknown noise type 'fog'; valid noise types: \\['floating', 'forward', 'gaussian', 'lateral', 'zero'\\]"),
+    ("--levels", "0,1.5", "noise level 1.5 is outside \\[0, 1\\]"),
+    ("--terrains", "stairs", "unknown terrain 'stairs'; valid terrains"),
+])
+def test_bad_protocol_input_lists_valid_choices(tmp_path, flag, value, message):
+    with pytest.raises(ValueError, match=message):
+        play.main(["--vision", "x.pt", "--blind", "y.pt", "--cfg", "cfg/eval/smoke.yaml", "--out", str(tmp_path),
+                   flag, value])
+
+
+def test_vision_checkpoint_as_blind_is_refused(checkpoints, tmp_path):
+    with pytest.raises(ValueError, match="blind checkpoint: expected policy_type in \\['blind'\\], found 'vision'"):
+        play.main(["--vision", str(checkpoints["vision"]), "--blind", str(checkpoints["vision"]),
+                   "--cfg", "cfg/eval/smoke.yaml", "--out", str(tmp_path), "--no-progress", "--methods", "vbcom"])
+
+
+def test_checkpoints_of_different_robots_are_refused(checkpoints, tmp_path):
+    h1_blind = _tiny_checkpoint("h1", "blind", tmp_path / "h1_blind.pt", 2)
+    with pytest.raises(ValueError, match="different robots.*g1.*h1"):
+        play.main(["--vision", str(checkpoints["vision"]), "--blind", str(h1_blind), "--cfg", "cfg/eval/smoke.yaml",
+                   "--out", str(tmp_path), "--no-progress"])
+
+
+def test_noisy_method_without_its_checkpoint_says_what_is_missing(checkpoints, tmp_path):
+    with pytest.raises(ValueError, match="needs checkpoint\\(s\\) for \\['noisy'\\]"):
+        play.main(_args(checkpoints, tmp_path, "--methods", "noisy"))
