@@ -11,7 +11,6 @@ from __future__ import annotations
 import copy
 from typing import Callable, Optional
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -40,9 +39,7 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
 
 def reseed(env, seed: int) -> None:
     """Restart every random stream of the env so that a setting does not depend on what ran before."""
-    env.np_rng = np.random.default_rng(seed)
-    env.generator.manual_seed(seed)
-    env.perception.generator.manual_seed(seed + 1)
+    env.seed_everything(seed)
 
 
 class StepProbe:
