@@ -26,7 +26,7 @@ from robots.inertia import MassProps, combine
 from robots.recipes import RECIPES, BuildRecipe
 from robots.reference import ReferenceModel, RefJoint, RefLink, load_reference
 from robots.robot_cfg import RobotCfg
-from robots.spatial import compose, quat_to_mat, mat_to_quat, transform_points
+from robots.spatial import compose, transform_points
 
 PHYSICS_TIMESTEP = 0.005  # s (SPEC 3: physics dt 0.005, decimation 4)
 # Collision filtering (docs/ARCHITECTURE.md): robot C_l^e geoms 2/1, terrain 1/2, everything else 0/0.

@@ -465,3 +465,11 @@ def test_fitted_shapes_cover_their_vertices():
     spheres = sole_spheres(Sole(-0.04, 0.12, -0.05, 0.03, 0.025), 0.015, rows=3)
     assert len(spheres) == 6
     assert all(s.pos[2] - s.size[0] == pytest.approx(-0.04) for s in spheres)
+
+
+def test_build_cli_needs_a_known_robot(capsys):
+    from robots.build import main
+
+    with pytest.raises(SystemExit):
+        main(["--reference", "nowhere.xml", "--out", "robots/g2/g2.xml"])
+    assert "['g1', 'h1']" in capsys.readouterr().err
