@@ -203,8 +203,23 @@ def test_masses_match_the_reference(robot, reference_dir):
         while ref.body(owner).name not in kept:
             owner = ref.body_parentid[owner]
         expected[ref.body(owner).name] += ref.body_mass[b]
+    merged_into = {}
+    for b in ref_bodies:
+        owner = b
+        while ref.body(owner).name not in kept:
+            owner = ref.body_parentid[owner]
+        merged_into.setdefault(ref.body(owner).name, []).append(b)
     for name, mass in expected.items():
         assert m.body(name).mass[0] == pytest.approx(mass, rel=0.01), name
+        if len(merged_into[name]) == 1:  # a link kept as it is: same centre of mass and inertia
+            rb = ref.body(name).id
+            assert m.body(name).ipos == pytest.approx(ref.body_ipos[rb], abs=1e-6), name
+            tensors = [quat_to_mat(q) @ np.diag(i) @ quat_to_mat(q).T for q, i in
+                       ((m.body(name).iquat, m.body(name).inertia), (ref.body_iquat[rb], ref.body_inertia[rb]))]
+            assert tensors[0] == pytest.approx(tensors[1], abs=0.01 * ref.body_inertia[rb].max()), name
+    if cfg.name == "g1":  # the locked links: torso into pelvis, ankle roll links into the feet
+        assert merged_into["pelvis"] == [ref.body("pelvis").id, ref.body("torso_link").id]
+        assert len(merged_into["left_ankle_pitch_link"]) == 2
 
 
 def test_composite_inertia_and_com_match_the_reference(robot, reference_dir):
