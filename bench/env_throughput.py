@@ -1,0 +1,303 @@
+"""Env throughput against raw physics on the same compiled model, side by side in one run.
+
+  python bench/env_throughput.py --robot g1 --num-envs 512 --threads 2 [--steps K] [--env-only]
+      [--repeats R] [--compare-backends] [--profile]
+
+(a) raw physics: a `mujoco.batch.Batch` of the env's own model (robot + terrain + obstacle), the same
+    number of sims and threads, `step(nstep=decimation)` only, replaying each env step right after it
+    from the env's pre-step state with its PD targets (same states, contacts, controls); env steps/s =
+    sims * calls / s.
+(b) the full `ParkourEnv.step` (observations, rewards, resets, heightmaps) with random actions
+    (`--env-only` times only this one: the last line is then `ratio=nan`).
+Repeats are interleaved (raw, env, raw, env, ...) and medians reported; thread scaling runs both at 1
+thread and at --threads. The last line is exactly `ratio=<env/raw>` (3 decimals) at --threads.
+`--compare-backends` also times the alternatives to the batch (a Python ThreadPoolExecutor over per-sim
+mj_step, and mujoco.rollout); `--profile` prints where the env step's time goes.
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import statistics
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO_ROOT))
+REFERENCE_H1 = REPO_ROOT.parent / "shared" / "reference" / "unitree" / "h1" / "scene.xml"
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+
+
+def build_env(robot_name: str, num_envs: int, threads: int, seed: int = 0):
+    """The ParkourEnv from cfg/env/base.yaml with `threads` physics threads, or (None, reason)."""
+    try:
+        import torch  # noqa: F401
+        import robots
+        from envs.config import load_env_cfg
+        from envs.parkour_env import ParkourEnv
+    except ImportError as err:
+        return None, f"ParkourEnv not importable ({err})"
+    cfg = load_env_cfg(overrides={"sim": {"num_threads": threads}})
+    env = ParkourEnv(cfg, robots.load(robot_name), num_envs, "cpu", seed)
+    env.reset()
+    return env, ""
+
+
+class RawPhysics:
+    """`Batch.step(nstep=decimation)` only, on the env's model, sims and threads.
+
+    `replay` runs it on exactly the physics the env just ran: the env's full integration state before
+    its step (positions, velocities, warm start, mocap obstacles) and the PD targets of its actions,
+    so both sides step the same states, contacts and controls (bit-identical results)."""
+
+    def __init__(self, model: mujoco.MjModel, num_envs: int, threads: int, decimation: int):
+        self.batch = mjbatch.Batch(model, num_envs, threads, persistent=True)
+        self.ctrl = self.batch.bind("ctrl")
+        self.decimation = decimation
+        self.num_envs = num_envs
+
+    def copy_model_fields(self, source: mjbatch.Batch) -> None:
+        """Take over the source batch's per-simulation model fields (domain randomisation, obstacle sizes)."""
+        setconst = False
+        for name in sorted(mjbatch.MODEL_FIELDS):
+            values = source.expanded(name)
+            if values is not None:
+                self.batch.expand(name)[:] = values
+                setconst |= name in mujoco.MjModel._setconst_inputs  # noqa: SLF001
+        if setconst:
+            self.batch.set_const()
+
+    def replay(self, state: np.ndarray, ctrl: np.ndarray) -> float:
+        """Seconds of one Batch.step from `state` (N, nstate) with `ctrl` (N, nu)."""
+        self.batch.state[:] = state
+        self.ctrl[:] = ctrl
+        t0 = time.perf_counter()
+        try:
+            self.batch.step(nstep=self.decimation, stage=_STAGE_VEL)
+        except mjbatch.SimulationError:
+            pass  # an unstable sim keeps its state; throughput is what is measured here
+        return time.perf_counter() - t0
+
+
+def _targets(env, actions) -> np.ndarray:
+    """The PD targets ParkourEnv.step writes for `actions` (default + scale * clipped action)."""
+    import torch
+
+    clip = env.cfg.clip_actions
+    a = torch.clamp(actions, -clip, clip)
+    return (env.default_joint_pos + env.action_scale * a).double().cpu().numpy()
+
+
+def side_by_side(env, raw: RawPhysics, calls: int, gen) -> tuple[float, float]:
+    """(env steps/s, raw env-steps/s) over `calls` env steps, each replayed at once by the raw batch."""
+    import torch
+
+    shape = (env.num_envs, env.num_actions)
+    t_env = t_raw = 0.0
+    for _ in range(calls):
+        actions = torch.rand(shape, generator=gen) * 2.0 - 1.0
+        before = env.backend.batch.state.copy()
+        raw.copy_model_fields(env.backend.batch)  # resets redraw motor strength and obstacle sizes
+        t0 = time.perf_counter()
+        env.step(actions)
+        t_env += time.perf_counter() - t0
+        t_raw += raw.replay(before, _targets(env, actions))
+    n = env.num_envs * calls
+    return n / t_env, n / t_raw
+
+
+def run_env(env, calls: int) -> float:
+    import torch
+
+    gen = torch.Generator().manual_seed(0)
+    shape = (env.num_envs, env.num_actions)
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        env.step(torch.rand(shape, generator=gen) * 2.0 - 1.0)
+    return env.num_envs * calls / (time.perf_counter() - t0)
+
+
+def physics_share(env, calls: int) -> tuple[float, float]:
+    """(seconds per env step, seconds of it inside backend.step), measured by wrapping the backend."""
+    backend = env.backend
+    inner = backend.step
+    spent = [0.0]
+
+    def timed(nstep):
+        t = time.perf_counter()
+        inner(nstep)
+        spent[0] += time.perf_counter() - t
+
+    backend.step = timed
+    try:
+        t0 = time.perf_counter()
+        run_env(env, calls)
+        total = time.perf_counter() - t0
+    finally:
+        del backend.step
+    return total / calls, spent[0] / calls
+
+
+def profile_env(env, calls: int, top: int = 25) -> str:
+    prof = cProfile.Profile()
+    prof.enable()
+    run_env(env, calls)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
+    return out.getvalue()
+
+
+def measure(robot: str, num_envs: int, thread_counts: list[int], steps: int, repeats: int, env_only: bool):
+    """{threads: (raw median or None, env median)} and the envs (one per thread count)."""
+    import torch
+
+    results, envs = {}, {}
+    for threads in thread_counts:
+        env, why = build_env(robot, num_envs, threads)
+        if env is None:
+            raise SystemExit(f"cannot build the env: {why}")
+        envs[threads] = env
+    gen = torch.Generator().manual_seed(0)
+    raws = {t: RawPhysics(env.model, num_envs, t, env.decimation) for t, env in envs.items()}
+    rates = {t: ([], []) for t in envs}
+    for t, env in envs.items():
+        run_env(env, 2)  # warm-up: first-call allocations
+    for _ in range(repeats):  # interleaved: every thread count in every repeat
+        for t, env in envs.items():
+            if env_only:
+                rates[t][1].append(run_env(env, steps))
+            else:
+                env_rate, raw_rate = side_by_side(env, raws[t], steps, gen)
+                rates[t][0].append(raw_rate)
+                rates[t][1].append(env_rate)
+    for t, (raw_rates, env_rates) in rates.items():
+        results[t] = (statistics.median(raw_rates) if raw_rates else None, statistics.median(env_rates))
+    return results, envs
+
+
+def reference_h1_rate(num_envs: int, threads: int, calls: int, nstep: int = 4) -> float | None:
+    """Physics steps/s of Unitree's own H1 scene (motors at zero torque), a machine sanity figure."""
+    if not REFERENCE_H1.is_file():
+        return None
+    model = mujoco.MjModel.from_xml_path(str(REFERENCE_H1))
+    b = mjbatch.Batch(model, num_envs, threads, persistent=True)
+    b.step(nstep=nstep)
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        b.step(nstep=nstep)
+    return num_envs * nstep * calls / (time.perf_counter() - t0)
+
+
+def compare_backends(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, threads: int, calls: int,
+                     nstep: int) -> dict[str, float]:
+    """Env steps/s of three ways to step the same states: Batch, ThreadPoolExecutor(mj_step), rollout."""
+    n = qpos.shape[0]
+    rates = {}
+    b = mjbatch.Batch(model, n, threads, persistent=True)
+    b.bind("qpos")[:], b.bind("qvel")[:] = qpos, qvel
+    b.forward(stage=_STAGE_VEL)
+    b.bind("xpos")  # one output gathered, as below
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        b.step(nstep=nstep, stage=_STAGE_VEL)
+    rates["mujoco.batch.Batch"] = n * calls / (time.perf_counter() - t0)
+
+    datas = [mujoco.MjData(model) for _ in range(n)]
+    for d, q, v in zip(datas, qpos, qvel):
+        d.qpos[:], d.qvel[:] = q, v
+        mujoco.mj_forward(model, d)
+    chunks = np.array_split(np.arange(n), threads)
+
+    def step_chunk(idx):
+        for i in idx:
+            for _ in range(nstep):
+                mujoco.mj_step(model, datas[i])
+        return None
+
+    with ThreadPoolExecutor(threads) as pool:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            list(pool.map(step_chunk, chunks))
+            # the env would then gather state and outputs into arrays, as the batch does in C
+            np.stack([d.qpos for d in datas]), np.stack([d.xpos for d in datas])
+        rates["ThreadPoolExecutor + mj_step"] = n * calls / (time.perf_counter() - t0)
+
+    from mujoco import rollout
+
+    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    state = np.zeros((n, mujoco.mj_stateSize(model, spec)))
+    for i, d in enumerate(datas):
+        mujoco.mj_getState(model, d, state[i], spec)
+    thread_datas = [mujoco.MjData(model) for _ in range(threads)]
+    with rollout.Rollout(nthread=threads) as ro:
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            out, _ = ro.rollout(model, thread_datas, state, nstep=nstep)
+            state = np.ascontiguousarray(out[:, -1])  # no derived fields: the env would need a forward pass
+        rates["mujoco.rollout"] = n * calls / (time.perf_counter() - t0)
+    return rates
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--robot", default="g1")
+    p.add_argument("--num-envs", type=int, default=512)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--steps", type=int, default=25, help="env steps (policy steps) per timed repeat")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--env-only", action="store_true", help="skip the env: raw physics and its scaling only")
+    p.add_argument("--compare-backends", action="store_true")
+    p.add_argument("--profile", action="store_true", help="cProfile of the env step at --threads")
+    args = p.parse_args(argv)
+    if args.num_envs < 1 or args.threads < 1 or args.steps < 1 or args.repeats < 1:
+        p.error("--num-envs, --threads, --steps and --repeats must be >= 1")
+
+    thread_counts = sorted({1, args.threads})
+    results, envs = measure(args.robot, args.num_envs, thread_counts, args.steps, args.repeats, args.env_only)
+    env = envs[args.threads]
+    m = env.model
+    print(f"robot {args.robot}: nq={m.nq} nv={m.nv} nu={m.nu} ngeom={m.ngeom}; {args.num_envs} sims; "
+          f"dt={m.opt.timestep} decimation={env.decimation}; {args.steps} steps x {args.repeats} repeats (medians)")
+    if args.env_only:
+        print("--env-only: raw physics, the reference H1 and the ratio skipped")
+    print(f"{'threads':>7} | {'raw env-steps/s':>15} | {'env steps/s':>11} | {'env/raw':>7}")
+    for threads, (raw, rate) in results.items():
+        raw_txt = f"{raw:15.0f}" if raw is not None else f"{'-':>15}"
+        ratio_txt = f"{rate / raw:7.3f}" if raw is not None else f"{'-':>7}"
+        print(f"{threads:>7} | {raw_txt} | {rate:11.0f} | {ratio_txt}")
+    if len(thread_counts) > 1:
+        lo, hi = results[thread_counts[0]], results[thread_counts[-1]]
+        print(f"scaling 1 -> {args.threads} threads: env x{hi[1] / lo[1]:.2f}"
+              + (f", raw x{hi[0] / lo[0]:.2f}" if hi[0] is not None else ""))
+    per_step, in_physics = physics_share(env, args.steps)
+    print(f"env step: {per_step * 1e3:.1f} ms, of which backend.step {in_physics * 1e3:.1f} ms "
+          f"({100 * in_physics / per_step:.0f} %); the rest is the env's own work")
+    h1 = None if args.env_only else reference_h1_rate(args.num_envs, args.threads, max(5, args.steps // 2))
+    if args.env_only:
+        pass
+    elif h1 is None:
+        print("reference H1 (../shared/reference/unitree/h1/scene.xml) not found: sanity figure skipped")
+    else:
+        print(f"reference Unitree H1 scene: {h1:.0f} physics steps/s ({args.num_envs} sims, {args.threads} threads)")
+    if args.compare_backends:
+        rates = compare_backends(m, env.backend.qpos.copy(), env.backend.qvel.copy(), args.threads,
+                                 args.steps, env.decimation)
+        for name, rate in rates.items():
+            print(f"backend alternative {name:>30}: {rate:9.0f} env-steps/s")
+    if args.profile:
+        print(profile_env(env, args.steps))
+    raw, rate = results[args.threads]
+    print(f"ratio={rate / raw:.3f}" if raw is not None else "ratio=nan")
+
+
+if __name__ == "__main__":
+    main()
