@@ -19,7 +19,15 @@ import torch
 
 from robots.configclass import from_dict
 from vbcom.config import PolicyCfg
-from vbcom.networks import ActorCore, ObsDims, ReturnEstimator, VelocityEstimator, build_core, build_return_estimator
+from vbcom.networks import (
+    ActorCore,
+    ObsDims,
+    ReturnEstimator,
+    VelocityEstimator,
+    build_core,
+    build_return_estimator,
+    heightmap_or_empty,
+)
 
 CHECKPOINT_FORMAT = "vbcom-checkpoint-v1"
 
@@ -92,7 +100,7 @@ class LoadedPolicy:
     @torch.no_grad()
     def act(self, obs) -> torch.Tensor:
         """Deterministic actions from an env observation TensorDict."""
-        return self.actor(obs["proprio"], obs["proprio_history"], obs["heightmap"])
+        return self.actor(obs["proprio"], obs["proprio_history"], heightmap_or_empty(obs))
 
 
 def _prefixed(state: dict, prefix: str) -> dict:

@@ -140,10 +140,10 @@ def _env_cfg_class():
     return EnvCfg
 
 
-def _robot_cfg_class(name: str):
-    import robots
+def _robot_cfg_class():
+    from robots.robot_cfg import RobotCfg
 
-    return type(robots.load(name))
+    return RobotCfg
 
 
 def _choice_file(kind: str, name: str, cfg_dir: Path) -> Path:
@@ -206,7 +206,7 @@ def experiment_from_dict(resolved: dict, source: str = "<resolved configuration>
         train=from_dict(TrainCfg, resolved["train"], f"{source}: train"),
         policy=from_dict(PolicyCfg, resolved["policy"], f"{source}: policy"),
         env=from_dict(_env_cfg_class(), resolved["env"], f"{source}: env"),
-        robot=from_dict(_robot_cfg_class(run.robot), resolved["robot"], f"{source}: robot"),
+        robot=from_dict(_robot_cfg_class(), resolved["robot"], f"{source}: robot"),
     )
 
 

@@ -39,13 +39,23 @@ class ObsDims:
 
     @staticmethod
     def from_obs(obs: TensorDict, num_actions: int) -> ObsDims:
-        missing = [k for k in (PROPRIO, HISTORY, HEIGHTMAP, CRITIC) if k not in obs.keys()]
+        """Sizes from an env observation; the heightmap is 0 wide when the env does not compute it (blind)."""
+        missing = [k for k in (PROPRIO, HISTORY, CRITIC) if k not in obs.keys()]
         if missing:
             raise ValueError(f"observation groups {missing} missing from the env; got {list(obs.keys())}")
-        return ObsDims(*(int(obs[k].shape[-1]) for k in (PROPRIO, HISTORY, HEIGHTMAP, CRITIC)), int(num_actions))
+        width = {k: int(obs[k].shape[-1]) for k in (PROPRIO, HISTORY, CRITIC)}
+        width[HEIGHTMAP] = int(obs[HEIGHTMAP].shape[-1]) if HEIGHTMAP in obs.keys() else 0
+        return ObsDims(width[PROPRIO], width[HISTORY], width[HEIGHTMAP], width[CRITIC], int(num_actions))
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
+
+
+def heightmap_or_empty(obs: TensorDict) -> torch.Tensor:
+    """The heightmap group, or an (N, 0) tensor when the env does not compute one (blind policy)."""
+    if HEIGHTMAP in obs.keys():
+        return obs[HEIGHTMAP]
+    return obs[PROPRIO].new_zeros(obs[PROPRIO].shape[0], 0)
 
 
 def _normalizer(dim: int, enabled: bool) -> nn.Module:
@@ -117,6 +127,9 @@ class ActorCore(nn.Module):
         obs_normalization: bool,
     ) -> None:
         super().__init__()
+        if uses_heightmap and dims.heightmap < 1:
+            raise ValueError("a perceptive policy needs the env's 'heightmap' observation group, which is missing "
+                             "(env.heightmap_enabled false?)")
         self.uses_heightmap = uses_heightmap
         self.proprio_normalizer = _normalizer(dims.proprio, obs_normalization)
         self.velocity_estimator = VelocityEstimator(dims.proprio_history, velocity_hidden_dims, activation,
@@ -153,7 +166,7 @@ class VBComActor(nn.Module):
 
     # --- forward passes --------------------------------------------------------------------------
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        mean = self.core(obs[PROPRIO], obs[HISTORY], obs[HEIGHTMAP])
+        mean = self.core(obs[PROPRIO], obs[HISTORY], heightmap_or_empty(obs))
         if stochastic_output:
             self.distribution.update(mean)
             return self.distribution.sample()

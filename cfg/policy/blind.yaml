@@ -16,3 +16,8 @@ policy:
   # Empirical observation normalisation inside each network (kept in checkpoints and exports).
   # Off: the env already scales its observations (legged_gym style), as Extreme Parkour does.
   obs_normalization: false
+env:
+  # no actor heightmap is computed at all (saves the scan); the critic keeps its privileged map
+  heightmap_enabled: false
+  observations:
+    actor_groups: [proprio]

@@ -16,3 +16,8 @@ policy:
   # Empirical observation normalisation inside each network (kept in checkpoints and exports).
   # Off: the env already scales its observations (legged_gym style), as Extreme Parkour does.
   obs_normalization: false
+env:
+  perception:
+    # training noise plus the evaluation noises (gaussian, forward/lateral shifting, floating, zero map),
+    # one drawn per episode, its level growing with the robot's terrain level (envs/perception/config.py)
+    mode: noisy_curriculum

@@ -15,3 +15,6 @@ policy:
   # Empirical observation normalisation inside each network (kept in checkpoints and exports).
   # Off: the env already scales its observations (legged_gym style), as Extreme Parkour does.
   obs_normalization: false
+env:
+  perception:
+    mode: train   # the paper's training noise: 10 % Gaussian and a random delay of up to 0.5 s

@@ -1,0 +1,164 @@
+"""End-to-end training on the real ParkourEnv (tiny flat courses) and, for torchrun, on the fake env."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from vbcom.checkpoint import CheckpointMismatchError, load_checkpoint, load_policy
+from vbcom.config import compose, experiment_from_dict
+from vbcom.runner import VBComRunner
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Small and fast: 2 x 2 flat tiles, short courses, 4-step rollouts, small networks.
+TINY = [
+    "env.terrain.num_rows=2", "env.terrain.num_cols=2", "env.terrain.max_init_level=1",
+    "env.terrain.tile_length=8.0", "env.terrain.num_goals=3",
+    "train.num_steps_per_env=4", "train.save_interval=100",
+    "train.algorithm.num_learning_epochs=2", "train.algorithm.num_mini_batches=2",
+    "policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32,32]",
+    "policy.terrain_encoder_dims=[16,8]", "policy.velocity_estimator_dims=[32,16]",
+    "policy.return_estimator_dims=[32,32]",
+]
+
+
+def make_runner(robot="g1", policy="vision", log_dir=None, extra=(), num_envs=16, seed=0):
+    from envs.parkour_env import ParkourEnv
+
+    resolved = compose(robot, policy, "flat", run={"num_envs": num_envs, "seed": seed}, overrides=TINY + list(extra))
+    exp = experiment_from_dict(resolved)
+    torch.manual_seed(seed)
+    env = ParkourEnv(exp.env, exp.robot, num_envs, device="cpu", seed=seed)
+    return VBComRunner(env, resolved, log_dir=log_dir, device="cpu")
+
+
+@pytest.mark.parametrize("policy", ["vision", "blind", "noisy"])
+def test_three_iterations_write_a_checkpoint_that_reloads_to_the_same_actions(tmp_path, policy):
+    runner = make_runner(policy=policy, log_dir=tmp_path, extra=["policy.obs_normalization=true"])
+    runner.learn(3)
+    ckpt_path = runner.last_checkpoint()
+    assert ckpt_path is not None and ckpt_path.name == "model_2.pt"
+    loaded = load_policy(ckpt_path)
+    assert (loaded.robot, loaded.policy_type, loaded.iteration) == ("g1", policy, 3)
+    assert loaded.cfg["policy"]["type"] == policy and loaded.cfg["run"]["robot"] == "g1"
+    obs = runner.env.get_observations()
+    assert loaded.obs_dims.proprio_history == obs["proprio_history"].shape[1]
+    assert loaded.obs_dims.heightmap == (0 if policy == "blind" else obs["heightmap"].shape[1])
+    runner.alg.eval_mode()
+    with torch.no_grad():
+        expected = runner.alg.actor(obs)
+        expected_return = runner.alg.return_estimator(obs["proprio_history"])
+        expected_velocity = runner.alg.actor.estimate_velocity(obs["proprio_history"])
+    torch.testing.assert_close(loaded.act(obs), expected, rtol=0, atol=0)
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.return_estimator(obs["proprio_history"]), expected_return, rtol=0, atol=0)
+        torch.testing.assert_close(loaded.velocity_estimator(obs["proprio_history"]), expected_velocity, rtol=0, atol=0)
+    # the normalisers were trained (not identity) and travel with the checkpoint
+    assert loaded.actor.proprio_normalizer.count.item() > 0
+    # TorchScript: the exported actor gives the same actions from explicit tensors
+    scripted = torch.jit.script(loaded.actor)
+    heightmap = obs["heightmap"] if "heightmap" in obs.keys() else torch.zeros(16, 0)
+    torch.testing.assert_close(scripted(obs["proprio"], obs["proprio_history"], heightmap), expected)
+    scripted_return = torch.jit.script(loaded.return_estimator)
+    torch.testing.assert_close(scripted_return(obs["proprio_history"]), expected_return)
+
+
+def _adam_state(opt):
+    return [(k, v.clone()) for s in opt.state.values() for k, v in sorted(s.items()) if torch.is_tensor(v)]
+
+
+def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
+    first = make_runner(log_dir=tmp_path / "a")
+    first.learn(2)
+    ckpt = first.last_checkpoint()
+    assert load_checkpoint(ckpt)["iter"] == 2
+    resumed = make_runner(log_dir=tmp_path / "b", seed=1)
+    resumed.load(ckpt)
+    assert resumed.current_learning_iteration == 2
+    for name in ("optimizer", "velocity_optimizer", "return_optimizer"):
+        a, b = _adam_state(getattr(first.alg, name)), _adam_state(getattr(resumed.alg, name))
+        assert len(a) == len(b) > 0, name
+        for (ka, va), (kb, vb) in zip(a, b):
+            assert ka == kb and torch.equal(va, vb), name
+    assert resumed.alg.learning_rate == first.alg.learning_rate
+    resumed.learn(1)
+    final = resumed.last_checkpoint()
+    assert final.name == "model_2.pt"  # the third iteration has index 2
+    assert load_checkpoint(final)["iter"] == 3
+    # Adam's step counter went on from the checkpoint's (2 iterations x 2 epochs x 2 minibatches) to 3 x 4
+    steps = [s["step"].item() for s in resumed.alg.return_optimizer.state.values()]
+    assert steps and all(step == 3 * 2 * 2 for step in steps)
+
+
+def test_checkpoints_every_save_interval(tmp_path):
+    runner = make_runner(log_dir=tmp_path, extra=["train.save_interval=2"])
+    runner.learn(5)
+    names = sorted(p.name for p in tmp_path.glob("model_*.pt"))
+    assert names == ["model_0.pt", "model_2.pt", "model_4.pt"]
+    assert load_checkpoint(tmp_path / "model_2.pt")["iter"] == 3
+
+
+@pytest.fixture(scope="module")
+def g1_vision_checkpoint(tmp_path_factory):
+    runner = make_runner(log_dir=tmp_path_factory.mktemp("g1v"))
+    runner.learn(1)
+    return runner.last_checkpoint()
+
+
+@pytest.mark.parametrize(
+    "robot, policy, extra, expected",
+    [
+        ("g1", "blind", [], ["policy_type: expected 'blind', found 'vision'", "obs size 'heightmap': expected 0"]),
+        ("h1", "vision", [], ["robot: expected 'h1', found 'g1'", "obs size 'num_actions'"]),
+        ("g1", "vision", ["env.observations.history_length=5"], ["obs size 'proprio_history'"]),
+    ],
+)
+def test_mismatched_checkpoint_names_expected_and_found(g1_vision_checkpoint, robot, policy, extra, expected):
+    runner = make_runner(robot=robot, policy=policy, extra=extra)
+    with pytest.raises(CheckpointMismatchError) as err:
+        runner.load(g1_vision_checkpoint)
+    for text in expected:
+        assert text in str(err.value)
+
+
+DIST_SCRIPT = """
+import sys, torch
+sys.path.insert(0, {tests!r})
+from fake_env import FakeParkourEnv
+from vbcom.config import PolicyCfg, TrainCfg, learning_dict
+from vbcom.distributed import dist_info
+from vbcom.runner import VBComRunner
+
+info = dist_info()
+torch.manual_seed(100 + info.global_rank)  # different initial weights: the broadcast must align them
+env = FakeParkourEnv(num_envs=8, seed=info.global_rank)
+policy = PolicyCfg(actor_hidden_dims=[16], critic_hidden_dims=[16], terrain_encoder_dims=[8],
+                   velocity_estimator_dims=[16], return_estimator_dims=[16], obs_normalization=True)
+resolved = learning_dict(TrainCfg(num_steps_per_env=4), policy, robot="fake", num_envs=8)
+runner = VBComRunner(env, resolved, log_dir={log!r} if info.is_main else None)
+runner.learn(2)
+params = torch.cat([p.detach().flatten() for m in (runner.alg.actor, runner.alg.critic, runner.alg.return_estimator)
+                    for p in list(m.parameters()) + list(m.buffers()) if p.is_floating_point()])
+torch.save(params, {out!r} + f"/params_{{info.global_rank}}.pt")
+"""
+
+
+def test_torchrun_two_processes_on_cpu_stay_in_sync(tmp_path):
+    script = tmp_path / "dist_train.py"
+    script.write_text(DIST_SCRIPT.format(tests=str(REPO / "tests"), log=str(tmp_path / "run"), out=str(tmp_path)))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29531",
+         str(script)],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=240,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    p0, p1 = torch.load(tmp_path / "params_0.pt"), torch.load(tmp_path / "params_1.pt")
+    # different envs and seeds per process, yet identical weights and normalisers after training
+    torch.testing.assert_close(p0, p1)
+    assert (tmp_path / "run" / "model_1.pt").is_file()  # only rank 0 writes checkpoints
