@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-joint-speed", type=float, help="VB-Com joint-speed guard, rad/s")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
+    p.add_argument("--note", default="", help="a line added under the table heading and every figure")
     p.add_argument("--export", help="also write the composite (vision + blind) as one TorchScript file here")
     p.add_argument("--calibrate-guard", action="store_true",
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
@@ -182,7 +183,9 @@ def main(argv=None) -> dict:
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
     num_goals = env_cfg.terrain.num_goals
     ablation = cfg.ablation if cfg.ablation != "none" else None
-    paths.update(write_reports(results, out, num_goals, f"# {args.title}", ablation))
+    header = f"# {args.title}" + (f"\n\n**{args.note}**" if args.note else "")
+    paths.update(write_reports(results, out, num_goals, header, ablation))
+    plots.set_note(args.note)
     figs = out / "figures"
     dt = env_cfg.policy_dt
     if ablation:

@@ -14,9 +14,20 @@ import numpy as np  # noqa: E402
 from vbcom.evaluation.report import ABLATION_METRICS, METRIC_TITLES, SettingResult, grouped_metrics  # noqa: E402
 
 
+NOTE = {"text": ""}  # a line printed under every figure (e.g. "SMOKE run"), set by `set_note`
+
+
+def set_note(text: str) -> None:
+    """Label every following figure with `text` (empty: no label)."""
+    NOTE["text"] = text
+
+
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
+    if NOTE["text"]:
+        fig.subplots_adjust(bottom=0.2)
+        fig.text(0.5, 0.01, NOTE["text"], ha="center", va="bottom", fontsize=9, color="tab:red")
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
