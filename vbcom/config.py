@@ -191,6 +191,10 @@ def compose(
     for text in overrides:
         path, value = parse_override(text)
         resolved = apply_override(resolved, path, value, source=f"--set {text}")
+    chosen = resolved["policy"].get("type") if isinstance(resolved["policy"], dict) else None
+    if chosen != policy:
+        raise ConfigError(f"--set policy.type={chosen!r} contradicts the policy '{policy}'; choose the policy "
+                          f"type with --policy (valid: {list(POLICY_TYPES)}), which also selects cfg/policy/<type>.yaml")
     return resolved
 
 

@@ -1,0 +1,81 @@
+"""train.py: composition, printing, --set overrides and their errors, and a tiny end-to-end run."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # train.py lives at the repository root
+
+import train  # noqa: E402
+from robots.configclass import ConfigError  # noqa: E402
+from test_training import TINY  # noqa: E402
+from vbcom.checkpoint import load_policy  # noqa: E402
+
+
+def _sets(overrides):
+    return [arg for o in overrides for arg in ("--set", o)]
+
+
+def test_main_trains_and_returns_a_loadable_checkpoint(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    ckpt = train.main(["--robot", "h1", "--policy", "blind", "--terrain", "flat", "--num-envs", "16",
+                       "--max-iterations", "2", "--seed", "3", "--run-dir", str(run_dir), *_sets(TINY)])
+    assert ckpt == run_dir / "model_1.pt"
+    printed = capsys.readouterr().out
+    assert "type: blind" in printed and "switch_period: 50" in printed
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert saved["run"] == {"robot": "h1", "terrain": "flat", "num_envs": 16, "device": "cpu", "seed": 3,
+                            "run_dir": str(run_dir)}
+    assert saved["env"]["terrain"]["num_rows"] == 2 and saved["env"]["heightmap_enabled"] is False
+    policy = load_policy(ckpt)
+    assert (policy.robot, policy.policy_type, policy.iteration) == ("h1", "blind", 2)
+    assert policy.cfg == saved
+
+
+def test_resolved_configuration_composes_every_layer():
+    args = train.parse_args(["--robot", "g1", "--policy", "noisy", "--terrain", "flat",
+                             "--set", "train.estimators.return_target=mc", "--set", "train.precision=bf16"])
+    resolved = train.resolve(args)
+    assert resolved["robot"]["name"] == "g1"
+    assert resolved["env"]["perception"]["mode"] == "noisy_curriculum"
+    assert resolved["env"]["terrain"]["terrain_proportions"] == {"flat": 1.0}
+    assert resolved["train"]["estimators"]["return_target"] == "mc"
+    assert resolved["train"]["precision"] == "bf16"
+    assert resolved["train"]["algorithm"]["num_learning_epochs"] == 5
+    assert resolved["policy"]["actor_hidden_dims"] == [512, 256, 128]
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("train.estimators.horizon=5", "unknown key 'train.estimators.horizon'"),
+        ("env.terrain.numrows=3", "unknown key 'env.terrain.numrows'"),
+        ("bogus=1", "unknown key 'bogus'"),
+        ("train.precision=fp8", "'fp8' is not one of ['float32', 'bf16']"),
+        ("train.estimators.switch_period=-1", "switch_period must be >= 0"),
+        ("policy.type=blind", "contradicts the policy 'vision'"),
+    ],
+)
+def test_bad_overrides_are_named(override, message):
+    args = train.parse_args(["--robot", "g1", "--policy", "vision", "--set", override])
+    with pytest.raises(ConfigError) as err:
+        train.resolve(args)
+    assert message in str(err.value)
+
+
+def test_unknown_terrain_lists_the_valid_ones():
+    with pytest.raises(ConfigError, match=r"unknown terrain 'lava'.*'flat', 'parkour'"):
+        train.resolve(train.parse_args(["--robot", "g1", "--policy", "vision", "--terrain", "lava"]))
+
+
+def test_command_line_reports_an_unknown_key_and_fails():
+    proc = subprocess.run([sys.executable, "train.py", "--robot", "g1", "--policy", "vision",
+                           "--set", "train.num_step_per_env=8"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert "unknown key 'train.num_step_per_env'" in proc.stderr
+    assert "num_steps_per_env" in proc.stderr  # the suggestion / valid keys
