@@ -132,3 +132,32 @@ def test_bad_sim_cfg_values_are_errors():
         SimCfg(decimation=0)
     with pytest.raises(ValueError, match="obstacle size"):
         DynamicObstacleCfg(size=(0.3, -1.0, 1.0))
+
+
+@pytest.mark.parametrize("name", ["g1", "h1"])
+def test_real_robot_scene_keeps_action_order_and_stands_briefly(name, terrain):
+    """Our robots (robots/<name>/<name>.xml) in the scene: joints and actuators in RobotCfg's action
+    order behind the free base, and 0.2 s of PD hold at the default pose on the floor runs without a
+    failure, feet on the ground (their contact sensors report contact) and the pelvis near its height."""
+    import robots
+
+    robot = robots.load(name)
+    scene = build_scene(robot, terrain, SimCfg())
+    m = scene.model
+    assert m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE and m.joint(0).name == "floating_base"
+    assert [m.joint(i).name for i in range(1, m.njnt)] == list(robot.joint_names)
+    assert [m.actuator(i).name for i in range(m.nu)] == list(robot.joint_names)
+    be = MujocoBatchBackend(m, 2, 1)
+    q = np.tile(m.qpos0, (2, 1))
+    q[:, 0:3] = [2.0, 1.0, robot.init_height]
+    q[:, 3:7] = [1.0, 0.0, 0.0, 0.0]
+    q[:, 7:] = robot.default_pos_array()
+    be.reset(np.arange(2), q, np.zeros((2, m.nv)))
+    be.ctrl[:] = robot.default_pos_array()
+    for _ in range(10):
+        be.step(4)
+        assert not be.failed().any(), be.failure_messages()
+    assert np.abs(be.qpos[:, 2] - robot.init_height).max() < 0.03
+    for foot in robot.foot_bodies:
+        sid = m.sensor(f"contact_{foot}").id
+        assert (be.sensordata[:, m.sensor_adr[sid]] > 0).all()  # "found" count of the foot's contacts
