@@ -14,13 +14,13 @@ SMALL = ["policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32]", "
          "env.terrain.terrain_proportions={gap: 0.25, hurdle: 0.25, obstacle: 0.25, flat: 0.25}"]
 
 
-def _tiny_checkpoint(robot, kind, path, seed):
+def _tiny_checkpoint(robot, kind, path, seed, extra=()):
     """An untrained checkpoint written by the real runner (iteration 0)."""
     from envs.parkour_env import ParkourEnv
     from vbcom.config import compose, experiment_from_dict
     from vbcom.runner import VBComRunner
 
-    resolved = compose(robot, kind, run={"num_envs": 2}, overrides=SMALL)
+    resolved = compose(robot, kind, run={"num_envs": 2}, overrides=SMALL + list(extra))
     exp = experiment_from_dict(resolved)
     torch.manual_seed(seed)
     VBComRunner(ParkourEnv(exp.env, exp.robot, num_envs=2, seed=0), resolved, log_dir=None).save(path)
@@ -127,3 +127,28 @@ def test_checkpoints_of_different_robots_are_refused(checkpoints, tmp_path):
 def test_noisy_method_without_its_checkpoint_says_what_is_missing(checkpoints, tmp_path):
     with pytest.raises(ValueError, match="needs checkpoint\\(s\\) for \\['noisy'\\]"):
         play.main(_args(checkpoints, tmp_path, "--methods", "noisy"))
+
+
+def test_period_ablation_uses_each_variant_checkpoint_period(checkpoints, tmp_path):
+    from vbcom.vbcom_policy import VBComPolicy
+
+    v5 = _tiny_checkpoint_with(tmp_path, "vision", 5)
+    b5 = _tiny_checkpoint_with(tmp_path, "blind", 5)
+    assert VBComPolicy.from_checkpoints(v5, b5).rule.period == 5
+    assert VBComPolicy.from_checkpoints(checkpoints["vision"], checkpoints["blind"]).rule.period == 50
+    play.main(_args(checkpoints, tmp_path, "--ablation", "period", "--levels", "1.0",
+                    "--variant", f"RE(5)={v5},{b5}",
+                    "--variant", f"RE(50)={checkpoints['vision']},{checkpoints['blind']}"))
+    table = (tmp_path / "table.md").read_text()
+    assert "| RE(5) |" in table and "| RE(50) |" in table and "Reach Steps" in table
+
+
+def _tiny_checkpoint_with(tmp_path, kind, period):
+    return _tiny_checkpoint("g1", kind, tmp_path / f"{kind}_T{period}.pt", period,
+                            extra=[f"train.estimators.switch_period={period}"])
+
+
+def test_calibrate_guard_reports_joint_speed_percentiles(checkpoints, tmp_path):
+    res = play.main(_args(checkpoints, tmp_path, "--calibrate-guard"))["guard"]
+    assert 0.0 <= res["p50"] <= res["max_joint_speed_p99"] <= res["max"]
+    assert res["steps"] > 0 and (tmp_path / "guard.json").is_file()
