@@ -80,6 +80,11 @@ class EnvCfg:
     # policy actions are clipped to [-clip_actions, clip_actions] before the PD targets; with
     # action_scale 0.25 that is +-2.5 rad around the default pose, wider than any joint's range
     clip_actions: float = 10.0
+    # torch intra-op threads, set when the env is built (0: leave torch's setting). The per-step tensors
+    # are small (N x ~1000); with more torch threads than 1 they compete with MuJoCo's physics threads
+    # for the same cores and the env step got 2-4x slower in bench/env_throughput.py. A trainer can raise
+    # it around the PPO update (torch.set_num_threads costs ~10 ms per change).
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         if not (self.episode_length_s > 0 and math.isfinite(self.episode_length_s)):
@@ -89,6 +94,8 @@ class EnvCfg:
         if self.observations.actor_groups and "heightmap" in self.observations.actor_groups and not self.heightmap_enabled:
             raise ValueError("observations.actor_groups contains 'heightmap' but heightmap_enabled is false; "
                              "remove it from actor_groups (blind policy) or enable the heightmap")
+        if self.torch_threads < 0:
+            raise ValueError(f"torch_threads must be >= 0 (0 = leave torch's setting), got {self.torch_threads}")
         if not self.clip_actions > 0:
             raise ValueError(f"clip_actions must be positive, got {self.clip_actions}")
 

@@ -78,6 +78,9 @@ class ParkourEnv(VecEnv):
             raise TypeError(f"cfg must be an EnvCfg, got {type(cfg).__name__}")
         if not isinstance(robot, RobotCfg):
             raise TypeError(f"robot must be a RobotCfg (robots.load(name)), got {type(robot).__name__}")
+        if cfg.torch_threads > 0 and torch.get_num_threads() != cfg.torch_threads:
+            # torch's intra-op threads would compete with the physics threads for the same cores
+            torch.set_num_threads(cfg.torch_threads)
         self.cfg = cfg
         self.robot = robot
         self.num_envs = int(num_envs)
@@ -109,6 +112,8 @@ class ParkourEnv(VecEnv):
         self.obstacle_lag_steps = int(math.ceil(cfg.late_obstacle.perception_lag_s / self.dt - 1e-9))
         self.actor_scanner = HeightScanner.from_cfg(cfg.heightmap.actor, dev)
         self.critic_scanner = HeightScanner.from_cfg(cfg.heightmap.critic, dev)
+        self._actor_in_critic = self._subset_index()
+        self._perceived_is_physical = True  # until set_perceived_grid replaces the perceived copy
         self.perception = Perception(cfg.perception, self.num_envs, (self.actor_scanner.nx, self.actor_scanner.ny),
                                      self.dt, dev, seed=self.seed + 1)
 
@@ -250,15 +255,42 @@ class ParkourEnv(VecEnv):
                                     self.obstacles.visible(self.obstacle_lag_steps))
 
     def _heightmaps(self) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """(actor's perceived map before perception noise or None, critic's physical map), base-relative."""
+        """(actor's perceived map before perception noise or None, critic's physical map), base-relative.
+
+        The actor's pattern is a subset of the critic's (same spacing, inside its range), so while the
+        perceived grid still equals the physical one the static terrain is sampled once, at the critic's
+        points, and the actor's cells are picked from it; the obstacle overlays stay separate.
+        """
         z = self.base_pos[:, 2:3]
         critic_pts = self.critic_scanner.world_points(self.base_pos, self.base_yaw)
-        critic = self._physical_heights(critic_pts) - z
+        static = self.physical_grid.sample(critic_pts)
+        critic = self.obstacles.apply(static, critic_pts, self.obstacles.active) - z
         actor = None
         if self.cfg.heightmap_enabled:
-            actor_pts = self.actor_scanner.world_points(self.base_pos, self.base_yaw)
-            actor = self._perceived_heights(actor_pts) - z
+            visible = self.obstacles.visible(self.obstacle_lag_steps)
+            if self._actor_in_critic is not None and self._perceived_is_physical:
+                idx = self._actor_in_critic
+                actor = self.obstacles.apply(static[:, idx], critic_pts[:, idx], visible) - z
+            else:
+                actor_pts = self.actor_scanner.world_points(self.base_pos, self.base_yaw)
+                actor = self.obstacles.apply(self.perceived_grid.sample(actor_pts), actor_pts, visible) - z
         return actor, critic
+
+    def set_perceived_grid(self, grid) -> None:
+        """Replace the perceived map (e.g. a stale or edited copy): the actor then reads `grid`, the
+        critic, base height and terminations keep reading the physical terrain."""
+        if tuple(grid.shape) != tuple(self.physical_grid.shape):
+            raise ValueError(f"perceived grid shape {grid.shape} differs from the terrain's {self.physical_grid.shape}")
+        self.perceived_grid = grid.to(self.device)
+        self._perceived_is_physical = False
+
+    def _subset_index(self) -> torch.Tensor | None:
+        """Index of each actor sample point among the critic's (None when the actor's is not a subset)."""
+        a = self.actor_scanner.local_points
+        c = self.critic_scanner.local_points
+        d = torch.cdist(a.double(), c.double())
+        best = d.min(dim=1)
+        return best.indices if bool((best.values < 1e-6).all()) else None
 
     @property
     def terrain_levels(self) -> torch.Tensor:

@@ -10,6 +10,8 @@ heightmap_enabled: true     # compute the actor's perceived heightmap; the blind
 curriculum: true            # legged_gym rows curriculum from the fraction of goals reached (off in evaluation)
 joint_vel_limit: 20.0       # rad/s, dof_vel_limits reward (MuJoCo models carry no speed limits; below Unitree's 20-37 rad/s)
 clip_actions: 10.0          # actions clipped to +-10 before PD targets (0.25 * 10 = 2.5 rad: never binding in practice)
+torch_threads: 1            # torch intra-op threads set at env construction (0 = leave as is): more threads fight
+                            # MuJoCo's physics threads for the cores (env step 2-4x slower, bench/env_throughput.py)
 
 heightmap:                  # robot-centric, yaw-aligned sample grids (envs/sensors/config.py)
   actor:                    # the paper's actor map: forward -0.35..0.85 m, lateral -0.35..0.35 m
