@@ -82,6 +82,7 @@ def test_batched_robots_are_independent_and_reset_clears_windows():
     assert out.tolist() == [V, V]
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_rule_is_scriptable_with_the_same_choices():
     rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
     scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0))
@@ -94,3 +95,9 @@ def test_cfg_validation():
     with pytest.raises(ConfigError, match="max_joint_speed"):
         from_dict(SwitchCfg, {"max_joint_speed": -1.0})
     assert from_dict(SwitchCfg, {"alpha": None}).alpha is None
+
+
+def test_wrong_batch_size_is_an_error():
+    rule = SwitchRule(2, period=3)
+    with pytest.raises(RuntimeError, match="state for 2 robots but got estimates for 3"):
+        rule(torch.zeros(3), torch.zeros(3), torch.zeros(3))

@@ -60,15 +60,13 @@ def reach_steps(goals: np.ndarray, active: np.ndarray) -> float:
     g = np.maximum.accumulate(g, axis=0)  # the count never drops inside an episode
     prev = np.vstack([np.zeros((1, g.shape[1]), dtype=g.dtype), g[:-1]])
     new = (g - prev) > 0  # steps at which a goal was reached
-    intervals = []
-    step_no = np.arange(1, g.shape[0] + 1)  # steps taken, counting this one
-    for col in range(g.shape[1]):  # per episode bookkeeping after the rollout (not per-step code)
-        at = step_no[new[:, col]]
-        if at.size:
-            intervals.append(np.diff(np.concatenate([[0], at])))
-    if not intervals:
+    if not new.any():
         return float("nan")
-    return float(np.mean(np.concatenate(intervals)))
+    step_no = np.arange(1, g.shape[0] + 1)[:, None]  # steps taken, counting this one
+    events = np.where(new, step_no, 0)
+    last = np.maximum.accumulate(events, axis=0)  # step of the latest goal so far (0: episode start)
+    before = np.vstack([np.zeros((1, g.shape[1]), dtype=last.dtype), last[:-1]])
+    return float(np.mean((step_no - before)[new]))
 
 
 def setting_metrics(reward, goals, collision, speed, active, failed, num_goals: int) -> dict[str, float]:

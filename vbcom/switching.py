@@ -78,6 +78,9 @@ class SwitchRule(nn.Module):
         self.switched[env_ids] = False
 
     def forward(self, g_v: torch.Tensor, g_b: torch.Tensor, joint_speed: torch.Tensor) -> torch.Tensor:
+        if g_v.shape[0] != self.count.shape[0] or g_b.shape[0] != self.count.shape[0]:
+            raise RuntimeError(f"the switching rule holds state for {self.count.shape[0]} robots but got "
+                               f"estimates for {g_v.shape[0]}; build VBComPolicy with num_envs={g_v.shape[0]}")
         w = self.window
         slots = torch.arange(w, device=g_v.device).unsqueeze(0)  # slot w-1 is the newest
         # threshold from the G_b window before this step
