@@ -292,3 +292,63 @@ def test_stock_rsl_rl_runner_trains_two_iterations(g1, tmp_path):
     policy = runner.get_inference_policy()
     actions = policy(env.get_observations())
     assert actions.shape == (2, G1_ACTIONS) and bool(torch.isfinite(actions).all())
+
+
+def test_next_base_lin_vel_is_the_pre_reset_velocity(g1):
+    short = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=2, seed=4)  # time-out after 5 steps
+    long = ParkourEnv(quiet_cfg(), g1, num_envs=2, seed=4)
+    action = 0.4 * torch.ones(2, short.num_actions)
+    for _ in range(5):
+        _, _, dones, extras = short.step(action)
+        long.step(action)
+    assert dones.tolist() == [1, 1]
+    assert torch.equal(extras["next_base_lin_vel"], long.base_lin_vel)  # the state the physics reached
+    assert not torch.allclose(extras["next_base_lin_vel"], short.base_lin_vel)  # not the fresh reset's
+
+
+def test_curriculum_moves_robots_that_reach_no_goal_down(g1):
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=8, seed=0)
+    assert set(env.terrain_rows.tolist()) == {0, 1}  # initial rows drawn from [0, max_init_level = 1]
+    for _ in range(5):
+        env.step(zeros(env))
+    # every episode timed out with 0 of 8 goals (< move_down_completion 0.25): one row down, not below 0
+    assert env.terrain_rows.tolist() == [0] * 8
+
+
+def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=3, seed=0)
+    env.set_eval_mode(level=1.0, terrain_type="hurdle")
+    hurdle_col = env.terrain.col_types.index("hurdle")
+    for _ in range(10):  # two time-outs per robot; no curriculum move
+        env.step(zeros(env))
+        assert env.terrain_rows.tolist() == [1, 1, 1] and env.terrain_cols.tolist() == [hurdle_col] * 3
+    rec = env.pop_episode_metrics()
+    assert len(rec["env_id"]) == 6 and rec["time_out"].all() and not rec["fell"].any()
+    assert rec["episode_steps"].tolist() == [5] * 6 and (rec["terrain_level"] == 1.0).all()
+    assert len(env.pop_episode_metrics()["env_id"]) == 0
+
+
+def test_single_sampling_matches_a_separately_sampled_perceived_map(g1):
+    cfg = quiet_cfg(late_obstacle=LateObstacleCfg(perception_lag_s=0.0, default_distance_ahead=0.5))
+    shared, separate = ParkourEnv(cfg, g1, num_envs=2, seed=3), ParkourEnv(cfg, g1, num_envs=2, seed=3)
+    separate.set_perceived_grid(separate.physical_grid.copy())
+    for env in (shared, separate):
+        env.set_eval_mode(level=1.0, terrain_type="hurdle")
+        env.drop_obstacle([1])
+    for _ in range(3):
+        a, *_ = shared.step(zeros(shared))
+        b, *_ = separate.step(zeros(separate))
+        assert torch.allclose(a["heightmap"], b["heightmap"], atol=1e-5)
+
+
+def test_perceived_map_may_differ_from_the_physical_one(g1):
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
+    env.set_eval_mode(level=0.0, terrain_type="flat")
+    stale = env.physical_grid.copy()
+    stale.heights += 0.5  # the robot believes the ground is 0.5 m higher everywhere
+    env.set_perceived_grid(stale)
+    obs, *_ = env.step(zeros(env))
+    z = env.base_pos[0, 2].item()
+    assert obs["heightmap"][0, 0].item() == pytest.approx(0.5 - z, abs=1e-4)
+    assert obs["critic"][0, P + 3].item() == pytest.approx(-z, abs=1e-4)  # the critic sees the real floor
+    assert env.base_height[0].item() == pytest.approx(z, abs=1e-4)  # physics and terminations too
