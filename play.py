@@ -77,6 +77,8 @@ def _load_checkpoints(args) -> dict:
 
 
 def _rule(args) -> dict:
+    if args.no_threshold and args.alpha is not None:
+        raise ValueError("--alpha and --no-threshold contradict each other; give one of them")
     rule = {}
     if args.no_threshold:
         rule["alpha"] = None
@@ -92,6 +94,8 @@ def method_specs(cfg, args) -> list:
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.methods import MethodSpec
 
+    if args.variant and cfg.ablation != "period":
+        raise ValueError("--variant is only used by --ablation period; add --ablation period or drop --variant")
     if cfg.ablation == "alpha":
         return [MethodSpec("vbcom", label="w/o G_th" if a is None else f"alpha = {a}", rule={**_rule(args), "alpha": a})
                 for a in cfg.alphas]

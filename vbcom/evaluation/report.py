@@ -58,7 +58,7 @@ def _fmt(mean_std, digits=2) -> str:
 
 
 def _level_name(level: Optional[float]) -> str:
-    return "any" if level is None else f"{round(100 * level):d}% noise"
+    return "— (no heightmap)" if level is None else f"{round(100 * level):d}% noise"
 
 
 def table_one(results: list[SettingResult], num_goals: int, noise: Optional[str] = None) -> str:
@@ -119,12 +119,23 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
         "summary": [{"method": k[0], "noise": k[1], "level": k[2],
                      **{m: {"mean": v[m][0], "std": v[m][1]} for m in METRICS}} for k, v in summary.items()],
     }
-    paths["json"].write_text(json.dumps(payload, indent=2, default=_json_default, allow_nan=True))
+    paths["json"].write_text(json.dumps(_nan_to_none(payload), indent=2, default=_json_default, allow_nan=False))
     with open(paths["csv"], "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     return paths
+
+
+def _nan_to_none(obj):
+    """Strict JSON: a metric that is undefined (NaN, e.g. reach steps without any goal) becomes null."""
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_nan_to_none(v) for v in obj]
+    return obj
 
 
 def _json_default(obj):
