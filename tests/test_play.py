@@ -152,3 +152,31 @@ def test_calibrate_guard_reports_joint_speed_percentiles(checkpoints, tmp_path):
     res = play.main(_args(checkpoints, tmp_path, "--calibrate-guard"))["guard"]
     assert 0.0 <= res["p50"] <= res["max_joint_speed_p99"] <= res["max"]
     assert res["steps"] > 0 and (tmp_path / "guard.json").is_file()
+
+
+def test_late_obstacle_is_dropped_ahead_of_every_running_robot_once(checkpoints):
+    import robots
+    from envs.parkour_env import ParkourEnv
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.methods import MethodSpec, build_method
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg, run_setting
+
+    vision = load_policy(checkpoints["vision"])
+    cfg = EvalCfg(max_episode_s=0.4, late_obstacle_step=5, late_obstacle_distance=0.8,
+                  late_obstacle_size=[0.2, 0.5, 1.5])
+    env = ParkourEnv(eval_env_cfg(vision.cfg, cfg), robots.load("g1"), num_envs=2, seed=0)
+    calls = []
+    real_drop = env.drop_obstacle
+
+    def spy(ids, distance, size):
+        calls.append((int(env.episode_length_buf.max()), ids.tolist(), distance, size))
+        real_drop(ids, distance, size)
+        assert bool(env.obstacles.active[ids].all())
+
+    env.drop_obstacle = spy
+    rec = run_setting(env, build_method(MethodSpec("vision"), {"vision": vision}, 2), cfg, "flat", "gaussian", 0.0, 0)
+    assert len(calls) == 1
+    steps_so_far, ids, distance, size = calls[0]
+    assert steps_so_far == 5 and distance == 0.8 and size == [0.2, 0.5, 1.5]
+    assert ids == [i for i in range(2) if rec.arrays()["active"][5, i]]  # the robots still in their episode
