@@ -352,3 +352,23 @@ def test_perceived_map_may_differ_from_the_physical_one(g1):
     assert obs["heightmap"][0, 0].item() == pytest.approx(0.5 - z, abs=1e-4)
     assert obs["critic"][0, P + 3].item() == pytest.approx(-z, abs=1e-4)  # the critic sees the real floor
     assert env.base_height[0].item() == pytest.approx(z, abs=1e-4)  # physics and terminations too
+
+
+def test_dropped_obstacle_of_a_given_size_is_in_that_robots_physics(g1):
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=2, seed=0)
+    env.set_eval_mode(level=0.0, terrain_type="flat")
+    env.drop_obstacle([0], distance_ahead=0.35, size=(0.2, 1.0, 1.2))  # its near face 0.25 m ahead
+    g = env.scene.obstacle_geom_id
+    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx([0.1, 0.5, 0.6])
+    assert env.backend.model_field("geom_size")[1, g].tolist() == pytest.approx(list(env.scene.obstacle_half_size))
+
+    def touches(sim):
+        d = env.backend.get_data(sim)
+        return any(g in (c.geom1, c.geom2) for c in d.contact[:d.ncon])
+
+    obs, *_ = env.step(zeros(env))
+    assert touches(0) and not touches(1)  # the forward-bent arms reach 0.25 m ahead
+    ahead = 14 * 21 + 10  # critic point 0.3 m straight ahead ((0.3 + 0.4) / 0.05 = 14): inside the box
+    assert obs["critic"][0, P + 3 + ahead].item() == pytest.approx(1.2 - env.base_pos[0, 2].item(), abs=1e-4)
+    with pytest.raises(ValueError, match="3 positive"):
+        env.drop_obstacle([1], size=(0.2, -1.0, 1.0))
