@@ -197,54 +197,70 @@ def reference_h1_rate(num_envs: int, threads: int, calls: int, nstep: int = 4) -
     return num_envs * nstep * calls / (time.perf_counter() - t0)
 
 
-def compare_backends(model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, threads: int, calls: int,
-                     nstep: int) -> dict[str, float]:
-    """Env steps/s of three ways to step the same states: Batch, ThreadPoolExecutor(mj_step), rollout."""
-    n = qpos.shape[0]
-    rates = {}
+def compare_backends(model: mujoco.MjModel, state: np.ndarray, threads: int, calls: int, nstep: int,
+                     repeats: int) -> dict[str, float]:
+    """Median env steps/s of three ways to step the same states (`state`: (N, nstate) integration
+    state rows, as Batch.state holds them): Batch, a ThreadPoolExecutor over per-sim mj_step, and
+    mujoco.rollout. Every repeat restarts each from `state`; the methods alternate within a repeat."""
+    from mujoco import rollout
+
+    n = state.shape[0]
+    integ = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
     b = mjbatch.Batch(model, n, threads, persistent=True)
-    b.bind("qpos")[:], b.bind("qvel")[:] = qpos, qvel
-    b.forward(stage=_STAGE_VEL)
-    b.bind("xpos")  # one output gathered, as below
-    t0 = time.perf_counter()
-    for _ in range(calls):
-        b.step(nstep=nstep, stage=_STAGE_VEL)
-    rates["mujoco.batch.Batch"] = n * calls / (time.perf_counter() - t0)
+    b.bind("xpos")  # one output gathered per call, as the alternatives below gather it
+
+    def run_batch():
+        b.state[:] = state
+        b.forward(stage=_STAGE_VEL)
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            b.step(nstep=nstep, stage=_STAGE_VEL)
+        return time.perf_counter() - t0
 
     datas = [mujoco.MjData(model) for _ in range(n)]
-    for d, q, v in zip(datas, qpos, qvel):
-        d.qpos[:], d.qvel[:] = q, v
-        mujoco.mj_forward(model, d)
     chunks = np.array_split(np.arange(n), threads)
 
     def step_chunk(idx):
         for i in idx:
             for _ in range(nstep):
                 mujoco.mj_step(model, datas[i])
-        return None
 
-    with ThreadPoolExecutor(threads) as pool:
+    def load_datas():
+        for d, row in zip(datas, state):
+            mujoco.mj_setState(model, d, row, integ)
+            mujoco.mj_forward(model, d)
+
+    def run_pool(pool):
+        load_datas()
         t0 = time.perf_counter()
         for _ in range(calls):
             list(pool.map(step_chunk, chunks))
-            # the env would then gather state and outputs into arrays, as the batch does in C
-            np.stack([d.qpos for d in datas]), np.stack([d.xpos for d in datas])
-        rates["ThreadPoolExecutor + mj_step"] = n * calls / (time.perf_counter() - t0)
+            np.stack([d.qpos for d in datas]), np.stack([d.xpos for d in datas])  # gather, as the env needs
+        return time.perf_counter() - t0
 
-    from mujoco import rollout
-
-    spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state = np.zeros((n, mujoco.mj_stateSize(model, spec)))
-    for i, d in enumerate(datas):
-        mujoco.mj_getState(model, d, state[i], spec)
     thread_datas = [mujoco.MjData(model) for _ in range(threads)]
-    with rollout.Rollout(nthread=threads) as ro:
+
+    def run_rollout(ro):
+        load_datas()
+        x = np.zeros((n, mujoco.mj_stateSize(model, full)))
+        for i, d in enumerate(datas):
+            mujoco.mj_getState(model, d, x[i], full)
+        ctrl = np.stack([d.ctrl for d in datas])[:, None, :]
         t0 = time.perf_counter()
         for _ in range(calls):
-            out, _ = ro.rollout(model, thread_datas, state, nstep=nstep)
-            state = np.ascontiguousarray(out[:, -1])  # no derived fields: the env would need a forward pass
-        rates["mujoco.rollout"] = n * calls / (time.perf_counter() - t0)
-    return rates
+            out, _ = ro.rollout(model, thread_datas, x, ctrl, nstep=nstep)
+            x = np.ascontiguousarray(out[:, -1])  # states only: the env would still need a forward pass
+        return time.perf_counter() - t0
+
+    times = {"mujoco.batch.Batch": [], "ThreadPoolExecutor + mj_step": [], "mujoco.rollout": []}
+    with ThreadPoolExecutor(threads) as pool, rollout.Rollout(nthread=threads) as ro:
+        for _ in range(repeats):
+            times["mujoco.batch.Batch"].append(run_batch())
+            times["ThreadPoolExecutor + mj_step"].append(run_pool(pool))
+            times["mujoco.rollout"].append(run_rollout(ro))
+    return {name: n * calls / statistics.median(t) for name, t in times.items()}
 
 
 def main(argv=None) -> None:
@@ -289,8 +305,8 @@ def main(argv=None) -> None:
     else:
         print(f"reference Unitree H1 scene: {h1:.0f} physics steps/s ({args.num_envs} sims, {args.threads} threads)")
     if args.compare_backends:
-        rates = compare_backends(m, env.backend.qpos.copy(), env.backend.qvel.copy(), args.threads,
-                                 args.steps, env.decimation)
+        rates = compare_backends(m, env.backend.batch.state.copy(), args.threads, args.steps, env.decimation,
+                                 args.repeats)
         for name, rate in rates.items():
             print(f"backend alternative {name:>30}: {rate:9.0f} env-steps/s")
     if args.profile:
