@@ -372,3 +372,23 @@ def test_dropped_obstacle_of_a_given_size_is_in_that_robots_physics(g1):
     assert obs["critic"][0, P + 3 + ahead].item() == pytest.approx(1.2 - env.base_pos[0, 2].item(), abs=1e-4)
     with pytest.raises(ValueError, match="3 positive"):
         env.drop_obstacle([1], size=(0.2, -1.0, 1.0))
+
+
+def test_termination_functions_by_hand():
+    from envs.terminations import TerminationCfg, TerminationInputs, compute_failures, roll_pitch_from_quat
+
+    # rotations of 0.5 rad about x (roll) and 1.2 rad about y (pitch): q = (cos(a/2), sin(a/2) * axis)
+    q = torch.tensor([[math.cos(0.25), math.sin(0.25), 0.0, 0.0], [math.cos(0.6), 0.0, math.sin(0.6), 0.0]])
+    roll, pitch = roll_pitch_from_quat(q)
+    assert roll.tolist() == pytest.approx([0.5, 0.0], abs=1e-5)
+    assert pitch.tolist() == pytest.approx([0.0, 1.2], abs=1e-5)
+    cfg = TerminationCfg(min_base_height=0.3, max_roll=1.0, max_pitch=1.0, gap_fall_depth=0.3)
+    s = TerminationInputs(
+        base_pos=torch.tensor([[0.0, 0.0, 0.75], [0.0, 0.0, 0.75], [0.0, 0.0, 0.25], [0.0, 0.0, -0.35]]),
+        base_height=torch.tensor([0.75, 0.75, 0.25, 1.3]),  # the last one hangs over a 1.65 m pit
+        roll=torch.zeros(4), pitch=torch.tensor([0.0, 1.2, 0.0, 0.0]), floor_z=torch.zeros(4))
+    any_failure, parts = compute_failures(s, cfg)
+    assert any_failure.tolist() == [False, True, True, True]
+    assert parts["pitch"].tolist() == [False, True, False, False]
+    assert parts["fall"].tolist() == [False, False, True, False]
+    assert parts["gap"].tolist() == [False, False, False, True]
