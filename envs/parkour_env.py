@@ -109,6 +109,7 @@ class ParkourEnv(VecEnv):
         self.physical_grid = self.terrain.height_grid.to(dev)
         self.perceived_grid = self.physical_grid.copy()  # kept separate: perception may lag or differ
         self.obstacles = ObstacleOverlay(self.num_envs, dev)
+        self._obstacle_half = np.tile(self.scene.obstacle_half_size, (self.num_envs, 1))  # per-sim box half sizes
         self.obstacle_lag_steps = int(math.ceil(cfg.late_obstacle.perception_lag_s / self.dt - 1e-9))
         self.actor_scanner = HeightScanner.from_cfg(cfg.heightmap.actor, dev)
         self.critic_scanner = HeightScanner.from_cfg(cfg.heightmap.critic, dev)
@@ -326,8 +327,13 @@ class ParkourEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         if actions.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must be ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+        actions = actions.to(self.device, torch.float32)
+        finite = torch.isfinite(actions).all(dim=1)
+        if not bool(finite.all()):
+            bad = (~finite).nonzero(as_tuple=False).flatten().tolist()
+            raise ValueError(f"actions of env(s) {bad} are NaN or infinite; the policy produced invalid actions")
         clip = self.cfg.clip_actions
-        actions = torch.clamp(torch.nan_to_num(actions.to(self.device, torch.float32), nan=0.0), -clip, clip)
+        actions = torch.clamp(actions, -clip, clip)
         self.actions = actions
         targets = self.default_joint_pos + self.action_scale * actions
         self._ctrl[:] = targets.detach().cpu().double().numpy()
@@ -525,14 +531,17 @@ class ParkourEnv(VecEnv):
             if size.shape != (3,) or (size <= 0).any():
                 raise ValueError(f"obstacle size must be 3 positive full extents (m), got {size.tolist()}")
             half = size / 2
-            self._set_obstacle_size(ids.cpu().numpy(), half)
+        ids_np = ids.cpu().numpy()
+        resize = ids_np[~np.isclose(self._obstacle_half[ids_np], half).all(axis=1)]
+        if resize.size:  # a sim whose box has another size (from an earlier drop) gets this one
+            self._set_obstacle_size(resize, half)
+            self._obstacle_half[resize] = half
         yaw = self.base_yaw[ids]
         n = len(ids)
         center_xy = self.base_pos[ids, :2] + dist * torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=1)
         ground = self.physical_grid.sample(center_xy)
         half_t = torch.tensor(half, dtype=torch.float32, device=self.device).expand(n, 3)
         center = torch.cat([center_xy, (ground + half_t[:, 2])[:, None]], dim=1)
-        ids_np = ids.cpu().numpy()
         mocap = self.scene.obstacle_mocap_id
         self.backend.mocap_pos[ids_np, mocap] = center.cpu().double().numpy()
         self.backend.mocap_quat[ids_np, mocap] = yaw_quat(yaw.cpu().double().numpy())

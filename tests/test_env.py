@@ -392,3 +392,24 @@ def test_termination_functions_by_hand():
     assert parts["pitch"].tolist() == [False, True, False, False]
     assert parts["fall"].tolist() == [False, False, True, False]
     assert parts["gap"].tolist() == [False, False, False, True]
+
+
+def test_obstacle_size_follows_each_drop(g1):
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
+    env.set_eval_mode(level=0.0, terrain_type="flat")
+    g = env.scene.obstacle_geom_id
+    env.drop_obstacle([0], distance_ahead=2.0, size=(0.2, 0.4, 0.3))
+    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx([0.1, 0.2, 0.15])
+    env.reset_idx([0])
+    env.drop_obstacle([0], distance_ahead=2.0)  # no size: back to the scene's box, in physics and heights
+    default = list(env.scene.obstacle_half_size)
+    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx(default)
+    assert env.obstacles.half[0].tolist() == pytest.approx(default)
+
+
+def test_non_finite_actions_are_rejected(g1):
+    env = ParkourEnv(small_cfg(), g1, num_envs=2)
+    actions = zeros(env)
+    actions[1, 3] = float("nan")
+    with pytest.raises(ValueError, match=r"env\(s\) \[1\]"):
+        env.step(actions)
