@@ -301,3 +301,20 @@ def test_domain_rand_bad_config_errors(model):
         DomainRandomizer(DomainRandCfg(added_mass_range=(-6.0, 0.0)), be, "pelvis", 0.02, 0)
     with pytest.raises(ValueError, match="base body 'torso' not in the model"):
         DomainRandomizer(DomainRandCfg(), be, "torso", 0.02, 0)
+
+
+def test_mujoco_error_in_one_sim_is_reported_and_its_state_kept():
+    """A MuJoCo error (here an unknown constraint type in sim 1, as MuJoCo's own batch test provokes)
+    fails that sim alone: failed() names it with MuJoCo's message; it kept its pre-step state."""
+    xml = TOY_XML.replace("</worldbody>", '</worldbody><equality><weld body1="box_mocap" body2="pelvis"/></equality>')
+    m = mujoco.MjModel.from_xml_string(xml)
+    be = _started(m, n=3)
+    before = be.qpos.copy()
+    eq_type = np.tile(m.eq_type, (3, 1))
+    eq_type[1] = 99
+    be.set_model_field("eq_type", eq_type)
+    be.step(2)
+    assert be.failed().tolist() == [False, True, False]
+    assert "MuJoCo error" in be.failure_messages()[1]
+    np.testing.assert_array_equal(be.qpos[1], before[1])
+    assert not np.array_equal(be.qpos[0], before[0])  # the others stepped
