@@ -17,7 +17,8 @@ heightmap is read from the perceived map and then passed through `Perception` (t
 evaluation noises).
 
 Randomness: a numpy Generator (spawn noise) and torch Generators (commands, observation noise,
-curriculum, perception), all from `seed`; the same seed gives the same rollout.
+curriculum, perception, domain randomisation), all from `seed`, no global RNG; the same seed gives
+the same rollout. The terrain itself comes from `cfg.terrain.seed` (one world, many robot seeds).
 """
 from __future__ import annotations
 
@@ -166,7 +167,6 @@ class ParkourEnv(VecEnv):
         self.successes = 0  # completed courses so far
         self._ctrl = self.backend.ctrl
         self._gravity_dir = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
-        self._failed_now = torch.zeros(n, dtype=torch.bool, device=dev)
         self.extras: dict = {}
         self._first_reset = True
         self.reset()
@@ -192,7 +192,7 @@ class ParkourEnv(VecEnv):
         self._actuator_ids = np.array([must(mujoco.mjtObj.mjOBJ_ACTUATOR, j, "actuator") for j in robot.joint_names])
         if not np.array_equal(self._actuator_ids, np.arange(len(self._actuator_ids))) or m.nu != len(self._actuator_ids):
             raise ValueError("actuators must be exactly the action joints, in joint_names order")
-        self._base_body = must(mujoco.mjtObj.mjOBJ_BODY, robot.base_body, "body")
+        must(mujoco.mjtObj.mjOBJ_BODY, robot.base_body, "body")
         self._foot_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.foot_bodies])
         self._knee_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.knee_bodies])
         self._sole_sites = np.array([[must(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in foot]
@@ -396,7 +396,7 @@ class ParkourEnv(VecEnv):
         self.extras = {
             "time_outs": timeouts,
             "next_base_lin_vel": self.base_lin_vel.clone(),  # before any reset: the estimator target
-            "terminations": {name: mask for name, mask in parts.items()},
+            "terminations": parts,  # {fall, roll, pitch, gap}: (N,) bool, which failure ended an episode
             "success": success,
         }
         log = {"/terrain_level": self.terrain_levels.mean()}
