@@ -94,3 +94,17 @@ def test_reset_validates_goal_shape_and_config():
         CommandsCfg(goal_radius=0.0)
     with pytest.raises(ValueError, match="lin_vel_range"):
         CommandsCfg(lin_vel_range=(1.0, 0.5))
+
+
+def test_speed_command_in_range_and_resampled_on_schedule():
+    cmds = make(num_envs=64, lin_vel_range=(0.2, 0.8), resampling_time_s=0.1)  # every 5 steps
+    goals = torch.zeros(64, 8, 2) + torch.tensor([5.0, 0.0])
+    cmds.reset(torch.arange(64), goals)
+    first = cmds.lin_vel.clone()
+    assert bool(((first >= 0.2) & (first <= 0.8)).all()) and first.std() > 0.05
+    for _ in range(4):
+        cmds.update(torch.zeros(64, 2), torch.zeros(64))
+    assert torch.equal(cmds.lin_vel, first)
+    cmds.update(torch.zeros(64, 2), torch.zeros(64))
+    assert not torch.equal(cmds.lin_vel, first)
+    assert torch.equal(cmds.command[:, 2], cmds.lin_vel)
