@@ -14,7 +14,8 @@ Array conventions (every backend):
   pre-reset state the velocity estimator needs).
 - After `step(nstep)`: positions and velocities (`qpos`, `qvel`, `xpos`, `xquat`, `site_xpos`, position-
   and velocity-stage sensors) describe the new state. Acceleration-stage quantities (contact-force
-  sensors, `actuator_force`) are the ones that acted during the last substep, as in legged_gym.
+  sensors, `actuator_force`) are the ones that acted during the last substep, as in legged_gym;
+  after `reset` they are zero for the reset simulations until their next `step`.
 """
 from __future__ import annotations
 

@@ -3,7 +3,10 @@
 One MjModel, `num_envs` persistent MjData rows stepped on a C thread pool (no GIL, no Python per
 simulation). Results are bit-identical to a loop of `mj_step` over one MjData per simulation, at any
 thread count. Chosen over a Python ThreadPoolExecutor of per-sim `mj_step` and over
-`mujoco.rollout` after measuring all three (see bench/env_throughput.py --compare-backends).
+`mujoco.rollout` after measuring all three (bench/env_throughput.py --compare-backends: on the G1
+parkour scene, 256-512 sims, 2 threads, all three within noise of each other, about +-15 %), because
+only the batch also gives live state views, derived outputs gathered in C, per-simulation model
+fields (`expand`, for domain randomisation) and bit-identical results without Python per simulation.
 """
 from __future__ import annotations
 
