@@ -170,7 +170,7 @@ def compose(
     env = load_yaml(cfg_dir / "env" / "base.yaml")
     env["terrain"] = deep_merge(env.get("terrain") or {}, load_yaml(_choice_file("terrain", terrain, cfg_dir)))
     resolved = {
-        "run": to_dict(from_dict(RunCfg, {"robot": robot, "terrain": terrain, **(run or {})}, "run settings")),
+        "run": {},
         "robot": to_dict(robots.load(robot)),
         "env": env,
         "train": load_yaml(cfg_dir / "train" / "base.yaml"),
@@ -182,6 +182,9 @@ def compose(
     if unknown:
         raise ConfigError(f"{policy_file}: unknown top-level keys {unknown}; valid: {list(SECTIONS)}")
     resolved = deep_merge(resolved, partial)
+    # the command line's run settings win over a policy file's
+    run_settings = {**resolved["run"], "robot": robot, "terrain": terrain, **(run or {})}
+    resolved["run"] = to_dict(from_dict(RunCfg, run_settings, "run settings"))
     # defaults of the learning sections appear in the resolved dict, so every key can be --set
     resolved["train"] = to_dict(from_dict(TrainCfg, resolved["train"], "cfg/train/base.yaml"))
     resolved["policy"] = to_dict(from_dict(PolicyCfg, resolved["policy"], str(policy_file)))
@@ -205,13 +208,17 @@ def experiment_from_dict(resolved: dict, source: str = "<resolved configuration>
     if unknown or missing:
         raise ConfigError(f"{source}: top-level keys must be {list(SECTIONS)}; unknown {unknown}, missing {missing}")
     run = from_dict(RunCfg, resolved["run"], f"{source}: run")
-    return ExperimentCfg(
+    exp = ExperimentCfg(
         run=run,
         train=from_dict(TrainCfg, resolved["train"], f"{source}: train"),
         policy=from_dict(PolicyCfg, resolved["policy"], f"{source}: policy"),
         env=from_dict(_env_cfg_class(), resolved["env"], f"{source}: env"),
         robot=from_dict(_robot_cfg_class(), resolved["robot"], f"{source}: robot"),
     )
+    if exp.robot.name != run.robot:
+        raise ConfigError(f"{source}: robot.name '{exp.robot.name}' differs from run.robot '{run.robot}'; "
+                          "choose the robot with --robot")
+    return exp
 
 
 def learning_dict(train: TrainCfg, policy: PolicyCfg, **run: Any) -> dict:
