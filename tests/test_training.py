@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -148,12 +149,18 @@ torch.save(params, {out!r} + f"/params_{{info.global_rank}}.pt")
 """
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def test_torchrun_two_processes_on_cpu_stay_in_sync(tmp_path):
     script = tmp_path / "dist_train.py"
     script.write_text(DIST_SCRIPT.format(tests=str(REPO / "tests"), log=str(tmp_path / "run"), out=str(tmp_path)))
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(
-        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29531",
+        [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", str(_free_port()),
          str(script)],
         cwd=REPO, env=env, capture_output=True, text=True, timeout=240,
     )
