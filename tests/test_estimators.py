@@ -111,3 +111,19 @@ def test_reported_losses_are_means_over_all_minibatches():
     losses = alg.update_estimators()
     assert losses["velocity_estimator"] == pytest.approx(velocity_mse.item(), rel=1e-4)
     assert losses["return_estimator"] == pytest.approx(return_mse.item(), rel=1e-4)
+
+
+def test_bf16_update_keeps_output_layers_in_float32():
+    # under bf16 autocast the hidden layers run in bf16, the action mean / value / return layers in float32
+    alg = _runner_with_rollout(precision="bf16").alg
+    obs = alg.storage.observations.flatten(0, 1)[:64]
+    with torch.no_grad():
+        exact = alg.actor(obs), alg.critic(obs), alg.return_estimator(obs["proprio_history"])
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            mixed = (alg.actor(obs), alg.critic(obs), alg.return_estimator.forward_fp32_head(obs["proprio_history"]),
+                     alg.actor.estimate_velocity(obs["proprio_history"]))
+            bf16_mean = alg.actor.core(obs["proprio"], obs["proprio_history"], obs["heightmap"])
+    assert bf16_mean.dtype == torch.bfloat16  # what plain autocast would give the distribution
+    assert all(t.dtype == torch.float32 for t in mixed)
+    for a, b in zip(exact, mixed):
+        torch.testing.assert_close(b, a, rtol=0.05, atol=0.05)

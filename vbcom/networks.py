@@ -51,6 +51,20 @@ class ObsDims:
         return dict(self.__dict__)
 
 
+def mlp_fp32_head(mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """Run `mlp` with its output layer in float32 even under bf16 autocast (training only, not scripted).
+
+    bf16 keeps ~3 significant digits: an action mean rounded to bf16 shifts PPO's probability ratios by
+    ~(rounding / action std), and a value or return of size 50 is rounded by ~0.2, PPO's value clip. The
+    hidden layers, where the time goes, stay in bf16; outside autocast this equals mlp(x).
+    """
+    layers = list(mlp)
+    for layer in layers[:-1]:
+        x = layer(x)
+    with torch.autocast(device_type=x.device.type, enabled=False):
+        return layers[-1](x.float())
+
+
 def heightmap_or_empty(obs: TensorDict) -> torch.Tensor:
     """The heightmap group, or an (N, 0) tensor when the env does not compute one (blind policy)."""
     if HEIGHTMAP in obs.keys():
@@ -103,6 +117,11 @@ class ReturnEstimator(nn.Module):
         return self.mlp(self.normalizer(proprio_history)).squeeze(-1)
 
     @torch.jit.unused
+    def forward_fp32_head(self, proprio_history: torch.Tensor) -> torch.Tensor:
+        """forward() with a float32 output layer under bf16 autocast (the training update)."""
+        return mlp_fp32_head(self.mlp, self.normalizer(proprio_history)).squeeze(-1)
+
+    @torch.jit.unused
     def update_normalization(self, proprio_history: torch.Tensor) -> None:
         if isinstance(self.normalizer, EmpiricalNormalization):
             self.normalizer.update(proprio_history)
@@ -145,12 +164,16 @@ class ActorCore(nn.Module):
         self.mlp = MLP(latent, dims.num_actions, actor_hidden_dims, activation)
 
     def forward(self, proprio: torch.Tensor, proprio_history: torch.Tensor, heightmap: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.latent(proprio, proprio_history, heightmap))
+
+    def latent(self, proprio: torch.Tensor, proprio_history: torch.Tensor, heightmap: torch.Tensor) -> torch.Tensor:
+        """The MLP input: [proprio, detached velocity estimate (, terrain latent)]."""
         # The estimate is detached: the policy gradient must not train the velocity estimator.
         velocity = self.velocity_estimator(proprio_history).detach()
         parts = [self.proprio_normalizer(proprio), velocity]
         if self.uses_heightmap:
             parts.append(self.terrain_encoder(self.heightmap_normalizer(heightmap)))
-        return self.mlp(torch.cat(parts, dim=-1))
+        return torch.cat(parts, dim=-1)
 
 
 class VBComActor(nn.Module):
@@ -166,15 +189,17 @@ class VBComActor(nn.Module):
 
     # --- forward passes --------------------------------------------------------------------------
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        mean = self.core(obs[PROPRIO], obs[HISTORY], heightmap_or_empty(obs))
+        latent = self.core.latent(obs[PROPRIO], obs[HISTORY], heightmap_or_empty(obs))
+        mean = mlp_fp32_head(self.core.mlp, latent)
         if stochastic_output:
             self.distribution.update(mean)
             return self.distribution.sample()
         return mean
 
     def estimate_velocity(self, proprio_history: torch.Tensor) -> torch.Tensor:
-        """Velocity estimate with gradients (for the estimator's own regression loss)."""
-        return self.core.velocity_estimator(proprio_history)
+        """Velocity estimate with gradients (for the estimator's own regression loss), float32 output layer."""
+        estimator = self.core.velocity_estimator
+        return mlp_fp32_head(estimator.mlp, estimator.normalizer(proprio_history))
 
     # --- parameters split between the PPO optimiser and the velocity-estimator optimiser ------------
     def velocity_parameters(self) -> list[nn.Parameter]:
@@ -231,10 +256,17 @@ class VBComActor(nn.Module):
         return copy.deepcopy(self.core).cpu().eval()
 
 
+class Critic(MLPModel):
+    """rsl-rl's MLP critic, its value layer kept in float32 under bf16 autocast (see mlp_fp32_head)."""
+
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        return mlp_fp32_head(self.mlp, self.get_latent(obs, masks, hidden_state))
+
+
 @dataclass
 class PolicyNetworks:
     actor: VBComActor
-    critic: MLPModel
+    critic: Critic
     return_estimator: ReturnEstimator
 
 
@@ -258,7 +290,7 @@ def build_return_estimator(policy_cfg, dims: ObsDims) -> ReturnEstimator:
 def build_networks(policy_cfg, obs: TensorDict, dims: ObsDims) -> PolicyNetworks:
     """All trainable networks of one policy from its `PolicyCfg` (vbcom.config) and the env's observation sizes."""
     actor = VBComActor(build_core(policy_cfg, dims), dims.num_actions, policy_cfg.init_noise_std)
-    critic = MLPModel(
+    critic = Critic(
         obs, {"critic": [CRITIC]}, "critic", 1,
         hidden_dims=list(policy_cfg.critic_hidden_dims),
         activation=policy_cfg.activation,

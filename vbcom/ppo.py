@@ -124,7 +124,7 @@ class VBComPPO(PPO):
                 idx = order[i * minibatch : (i + 1) * minibatch]
                 with autocast:
                     velocity = self.actor.estimate_velocity(history[idx])
-                    estimate = self.return_estimator(history[idx])
+                    estimate = self.return_estimator.forward_fp32_head(history[idx])
                 velocity_loss = (velocity.float() - velocity_targets[idx]).pow(2).mean()
                 return_loss = (estimate.float() - return_targets[idx]).pow(2).mean()
                 self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
