@@ -22,6 +22,7 @@ TINY = [
     "env.terrain.tile_length=8.0", "env.terrain.num_goals=3",
     "train.num_steps_per_env=4", "train.save_interval=100",
     "train.algorithm.num_learning_epochs=2", "train.algorithm.num_mini_batches=2",
+    "train.estimators.num_learning_epochs=2",
     "policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32,32]",
     "policy.terrain_encoder_dims=[16,8]", "policy.velocity_estimator_dims=[32,16]",
     "policy.return_estimator_dims=[32,32]",

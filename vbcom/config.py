@@ -60,8 +60,11 @@ class EstimatorCfg:
     velocity_learning_rate: float = 1.0e-3
     return_learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0
+    num_learning_epochs: int = 5  # passes over the rollout per update (minibatches as PPO's)
 
     def __post_init__(self) -> None:
+        if self.num_learning_epochs < 1:
+            raise ValueError(f"num_learning_epochs must be >= 1, got {self.num_learning_epochs}")
         if self.switch_period < 0:
             raise ValueError(f"switch_period must be >= 0, got {self.switch_period}")
 

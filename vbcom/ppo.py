@@ -6,8 +6,8 @@ Single-stage training (paper, "State Estimation" and "Policy Return Estimation")
 - the return estimator (a separate network on the proprioceptive history only) regresses the
   lambda-return over the switch period T built from GAE's returns (vbcom.return_targets), or the
   Monte-Carlo target for the ablation.
-Each estimator has its own optimiser; both run the same epochs x minibatches schedule over the rollout
-as PPO, their losses reported as the mean over minibatches. PPO's own optimiser holds only the policy
+Each estimator has its own optimiser; both run `estimator_epochs` passes (default 5, PPO's) over the
+rollout in PPO's number of minibatches, their losses reported as the mean over all minibatches. PPO's own optimiser holds only the policy
 (actor without the velocity estimator) and the critic, so the estimators never touch the policy
 gradient and the policy loss never reaches the estimators.
 """
@@ -46,6 +46,7 @@ class VBComPPO(PPO):
         velocity_learning_rate: float = 1e-3,
         return_learning_rate: float = 1e-3,
         estimator_max_grad_norm: float = 1.0,
+        estimator_epochs: int = 5,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,
         **ppo_kwargs,
@@ -65,6 +66,7 @@ class VBComPPO(PPO):
         self.return_lambda = return_lambda
         self.beyond_rollout = beyond_rollout
         self.estimator_max_grad_norm = estimator_max_grad_norm
+        self.estimator_epochs = estimator_epochs
         steps, envs = storage.num_transitions_per_env, storage.num_envs
         self.velocity_targets = torch.zeros(steps, envs, 3, device=self.device)
         self.raw_rewards = torch.zeros(steps, envs, device=self.device)
@@ -118,7 +120,7 @@ class VBComPPO(PPO):
         autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
                                   enabled=self.use_mixed_precision)
         velocity_sum, return_sum, count = 0.0, 0.0, 0
-        for _ in range(self.num_learning_epochs):
+        for _ in range(self.estimator_epochs):
             order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = order[i * minibatch : (i + 1) * minibatch]

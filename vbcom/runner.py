@@ -39,6 +39,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
         velocity_learning_rate=est.velocity_learning_rate,
         return_learning_rate=est.return_learning_rate,
         estimator_max_grad_norm=est.max_grad_norm,
+        estimator_epochs=est.num_learning_epochs,
     )
     return {
         "num_steps_per_env": train.num_steps_per_env,

@@ -45,3 +45,6 @@ estimators:
   velocity_learning_rate: 1.0e-3   # own Adam optimiser; PPO's initial rate
   return_learning_rate: 1.0e-3     # own Adam optimiser; PPO's initial rate
   max_grad_norm: 1.0               # gradient clipping of each estimator, as PPO's
+  # Passes over the rollout per update (in PPO's num_mini_batches). PPO's 5: the paper trains the
+  # estimators alongside the policy. They cost ~45 % of the update at 5; fewer trade accuracy for time.
+  num_learning_epochs: 5
