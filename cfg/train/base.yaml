@@ -9,8 +9,10 @@ max_iterations: 3000
 # A checkpoint every save_interval iterations (plus the last one): a crash loses at most this many.
 save_interval: 50
 # float32 | bf16. bf16 runs the update's forward passes (actor, critic, both estimators) under
-# torch.autocast bfloat16; rollouts stay float32. float32 is the default until bf16 is shown not to
-# hurt learning on the real env (bench/learning_check.py --precision bf16).
+# torch.autocast bfloat16, output layers kept in float32; rollouts stay float32. Measured on 2 shared
+# cores (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps): update 11.6 s -> 4.9 s, and a
+# 30-iteration learning check (bench/learning_check.py) showed no difference beyond seed noise. float32
+# stays the default until full-length runs have been compared.
 precision: float32
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
