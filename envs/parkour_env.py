@@ -260,22 +260,31 @@ class ParkourEnv(VecEnv):
 
         The actor's pattern is a subset of the critic's (same spacing, inside its range), so while the
         perceived grid still equals the physical one the static terrain is sampled once, at the critic's
-        points, and the actor's cells are picked from it; the obstacle overlays stay separate.
+        points, and the actor's cells are picked from it; the obstacle overlays stay separate. The
+        (N, K, 2) world points are built only while some robot's late obstacle needs them.
         """
-        z = self.base_pos[:, 2:3]
-        critic_pts = self.critic_scanner.world_points(self.base_pos, self.base_yaw)
-        static = self.physical_grid.sample(critic_pts)
-        critic = self.obstacles.apply(static, critic_pts, self.obstacles.active) - z
+        pos, yaw = self.base_pos, self.base_yaw
+        z = pos[:, 2:3]
+        static = self.critic_scanner.surface(self.physical_grid, pos, yaw)  # a new tensor: edited in place below
+        active = self.obstacles.active
+        critic_pts = self.critic_scanner.world_points(pos, yaw) if bool(active.any()) else None
+        critic = static if critic_pts is None else self.obstacles.apply(static, critic_pts, active)
         actor = None
         if self.cfg.heightmap_enabled:
             visible = self.obstacles.visible(self.obstacle_lag_steps)
+            shown = bool(visible.any())
             if self._actor_in_critic is not None and self._perceived_is_physical:
                 idx = self._actor_in_critic
-                actor = self.obstacles.apply(static[:, idx], critic_pts[:, idx], visible) - z
+                actor = static.index_select(1, idx)
+                if shown:
+                    pts = critic_pts if critic_pts is not None else self.critic_scanner.world_points(pos, yaw)
+                    actor = self.obstacles.apply(actor, pts.index_select(1, idx), visible)
             else:
-                actor_pts = self.actor_scanner.world_points(self.base_pos, self.base_yaw)
-                actor = self.obstacles.apply(self.perceived_grid.sample(actor_pts), actor_pts, visible) - z
-        return actor, critic
+                actor = self.actor_scanner.surface(self.perceived_grid, pos, yaw)
+                if shown:
+                    actor = self.obstacles.apply(actor, self.actor_scanner.world_points(pos, yaw), visible)
+            actor = actor.sub_(z)
+        return actor, critic.sub_(z)
 
     def set_perceived_grid(self, grid) -> None:
         """Replace the perceived map (e.g. a stale or edited copy): the actor then reads `grid`, the

@@ -34,6 +34,9 @@ class HeightScanner:
         self.nx, self.ny = len(xs), len(ys)
         gx, gy = torch.meshgrid(xs, ys, indexing="ij")  # ij: x major, so flatten gives ix * ny + iy
         self.local_points = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1).to(device)  # (K, 2)
+        self._local_device: torch.device | None = None  # device of the cached local x/y columns
+        self._work_key: tuple | None = None  # (N, dtype, device) of the reused buffers of `surface`
+        self._work: tuple = ()
 
     @classmethod
     def from_cfg(cls, cfg: ScanPatternCfg, device: torch.device | str = "cpu") -> "HeightScanner":
@@ -46,21 +49,58 @@ class HeightScanner:
     def world_points(self, base_pos: torch.Tensor, base_yaw: torch.Tensor) -> torch.Tensor:
         """World xy of every sample point, (N, K, 2): rotate by yaw, translate to the base xy."""
         cos, sin = torch.cos(base_yaw)[:, None], torch.sin(base_yaw)[:, None]
-        px, py = self.local_points[:, 0].to(base_pos.device), self.local_points[:, 1].to(base_pos.device)
+        px, py = self._local_xy(base_pos.device)
         wx = base_pos[:, 0:1] + cos * px - sin * py
         wy = base_pos[:, 1:2] + sin * px + cos * py
         return torch.stack([wx, wy], dim=-1)
 
+    def surface(self, grid: HeightGrid, base_pos: torch.Tensor, base_yaw: torch.Tensor) -> torch.Tensor:
+        """World surface heights of `grid` at every sample point, (N, nx * ny), a new tensor.
+
+        Equal, bit for bit, to `grid.sample(self.world_points(base_pos, base_yaw))`: the same float
+        operations in the same order, but fused in place in reused buffers, without the (N, K, 2) point
+        tensor and with a flat gather instead of 2-D indexing (the per-step heightmap cost)."""
+        self._check_pose(base_pos, base_yaw)
+        cos, sin = torch.cos(base_yaw)[:, None], torch.sin(base_yaw)[:, None]
+        px, py = self._local_xy(base_pos.device)
+        fx, fy, tmp, index = self._workspace(base_pos, cos, px)
+        torch.mul(cos, px, out=fx).add_(base_pos[:, 0:1]).sub_(torch.mul(sin, py, out=tmp))  # world x
+        torch.mul(sin, px, out=fy).add_(base_pos[:, 1:2]).add_(torch.mul(cos, py, out=tmp))  # world y
+        grid.cell_coord_(fx, 0)
+        grid.cell_coord_(fy, 1)
+        return grid.take(grid.flat_index_(fx, fy, out=index))
+
     def scan(self, grid: HeightGrid, base_pos: torch.Tensor, base_yaw: torch.Tensor,
              return_points: bool = False):
         """Terrain height minus base z at every point, (N, nx * ny); with `return_points`, also (N, K, 2)."""
+        heights = self.surface(grid, base_pos, base_yaw) - base_pos[:, 2:3]
+        return (heights, self.world_points(base_pos, base_yaw)) if return_points else heights
+
+    @staticmethod
+    def _check_pose(base_pos: torch.Tensor, base_yaw: torch.Tensor) -> None:
         if base_pos.ndim != 2 or base_pos.shape[1] != 3 or base_yaw.shape != base_pos.shape[:1]:
             raise ValueError(
                 f"base_pos must be (N, 3) and base_yaw (N,), got {tuple(base_pos.shape)} and {tuple(base_yaw.shape)}"
             )
-        points = self.world_points(base_pos, base_yaw)
-        heights = grid.sample(points) - base_pos[:, 2:3]
-        return (heights, points) if return_points else heights
+
+    def _local_xy(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        """The pattern's local x and y (K,) on `device`, moved there once."""
+        if self._local_device != device:
+            self._px = self.local_points[:, 0].to(device).contiguous()
+            self._py = self.local_points[:, 1].to(device).contiguous()
+            self._local_device = device
+        return self._px, self._py
+
+    def _workspace(self, base_pos: torch.Tensor, cos: torch.Tensor, px: torch.Tensor):
+        """Reused (N, K) buffers (x, y, scratch, int64 cell index), reallocated only when N, dtype or device change."""
+        dtype = torch.promote_types(torch.result_type(cos, px), base_pos.dtype)
+        key = (base_pos.shape[0], dtype, base_pos.device)
+        if self._work_key != key:
+            shape = (base_pos.shape[0], self.num_points)
+            floats = [torch.empty(shape, dtype=dtype, device=base_pos.device) for _ in range(3)]
+            self._work = (*floats, torch.empty(shape, dtype=torch.long, device=base_pos.device))
+            self._work_key = key
+        return self._work
 
 
 def yaw_from_quat(quat: torch.Tensor) -> torch.Tensor:

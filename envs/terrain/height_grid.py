@@ -15,6 +15,9 @@ import math
 import numpy as np
 import torch
 
+# float32 represents every integer up to 2**24 exactly
+_FLOAT32_EXACT_INT = 2 ** 24
+
 
 class HeightGrid:
     """Surface heights on a regular xy grid; `sample` is vectorised over any batch shape."""
@@ -74,12 +77,35 @@ class HeightGrid:
         """Nearest-cell heights at world points `xy` (..., 2) -> (...), on `xy`'s device."""
         if xy.shape[-1] != 2:
             raise ValueError(f"xy must have a last dimension of 2 (x, y), got shape {tuple(xy.shape)}")
-        heights = self.heights.to(xy.device)
-        ix = torch.floor((xy[..., 0] - self.origin[0]) / self.resolution + 0.5).long()
-        iy = torch.floor((xy[..., 1] - self.origin[1]) / self.resolution + 0.5).long()
-        ix = ix.clamp_(0, self.shape[0] - 1)
-        iy = iy.clamp_(0, self.shape[1] - 1)
-        return heights[ix, iy]
+        fx = self.cell_coord_(xy[..., 0].clone(), 0)
+        fy = self.cell_coord_(xy[..., 1].clone(), 1)
+        return self.take(self.flat_index_(fx, fy))
+
+    def cell_coord_(self, u: torch.Tensor, axis: int) -> torch.Tensor:
+        """In place: world coordinates `u` along `axis` (0: x, 1: y) -> nearest-cell coordinates.
+
+        The result, clamped to [0, n - 1], truncates to the nearest cell's index: for a clamped value
+        truncation equals floor, so this is floor((u - origin) / resolution + 0.5) clamped to the grid,
+        computed with the same float operations (same rounding at cell boundaries) as a plain formula."""
+        n = self.heights.shape[axis]
+        return u.sub_(self.origin[axis]).div_(self.resolution).add_(0.5).clamp_(0, n - 1)
+
+    def flat_index_(self, fx: torch.Tensor, fy: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """Nearest-cell coordinates from `cell_coord_` (consumed: both are edited) -> the row-major index
+        ix * ny + iy of each cell into `heights.view(-1)`, int64 (written into `out` when given, a
+        preallocated int64 tensor of their shape). A NaN point reads cell 0 rather than indexing out of range."""
+        ny = self.heights.shape[1]
+        if out is None:
+            out = torch.empty(fx.shape, dtype=torch.long, device=fx.device)
+        if self.heights.numel() <= _FLOAT32_EXACT_INT:  # integer arithmetic in float32 is exact here
+            return out.copy_(fx.trunc_().mul_(ny).add_(fy.trunc_()).nan_to_num_(0.0))
+        out.copy_(fx.nan_to_num_(0.0)).mul_(ny)
+        return out.add_(fy.nan_to_num_(0.0).long())
+
+    def take(self, flat_index: torch.Tensor) -> torch.Tensor:
+        """Heights at row-major cell indices (any shape) -> same shape, on the index's device."""
+        heights = self.heights.to(flat_index.device).reshape(-1)
+        return heights.index_select(0, flat_index.reshape(-1)).view(flat_index.shape)
 
     def copy(self) -> "HeightGrid":
         """An independent grid (e.g. a perceived map that lags the physical one)."""
