@@ -183,19 +183,25 @@ class ObservationBuilder:
             self.history[reset_ids] = noisy[reset_ids].unsqueeze(1).expand(-1, self.cfg.history_length, -1)
         s = self.cfg.scales
         clip_h = self.cfg.clip_heights
-        critic = torch.cat([
-            clean,
-            torch.clamp(base_lin_vel * s.lin_vel, -self.cfg.clip, self.cfg.clip),
-            torch.clamp(critic_heights * s.heights, -clip_h, clip_h),
-        ], dim=1)
+        # critic = [clean frame, clipped lin vel, clipped heights], each part written into its columns
+        p = self.layout.dim
+        critic = torch.empty(self.num_envs, self.dims["critic"], device=self.device)
+        critic[:, :p] = clean
+        torch.clamp(base_lin_vel * s.lin_vel, -self.cfg.clip, self.cfg.clip, out=critic[:, p:p + 3])
+        torch.clamp(_scaled(critic_heights, s.heights), -clip_h, clip_h, out=critic[:, p + 3:])
         groups = {
             "proprio": noisy,
             "proprio_history": self.history.reshape(self.num_envs, -1),
             "critic": critic,
         }
         if self.heightmap_enabled:
-            groups["heightmap"] = torch.clamp(actor_heights * s.heights, -clip_h, clip_h)
+            groups["heightmap"] = torch.clamp(_scaled(actor_heights, s.heights), -clip_h, clip_h)
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+
+def _scaled(values: torch.Tensor, scale: float) -> torch.Tensor:
+    """values * scale, without the full-size multiplication when the scale is 1 (x * 1.0 == x exactly)."""
+    return values if scale == 1.0 else values * scale
 
 
 class ObstacleOverlay:

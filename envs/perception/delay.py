@@ -41,4 +41,6 @@ class HeightmapDelay:
             self.buffer[:, self._fresh] = maps[self._fresh].unsqueeze(0)
             self._fresh[:] = False
         slot = (self.head - self.delay) % (self.max_steps + 1)
-        return self.buffer[slot, self._env]
+        # row (slot, env) of the (steps, N, D) ring, gathered as rows of its (steps * N, D) view
+        rows = slot.mul_(self.buffer.shape[1]).add_(self._env)
+        return self.buffer.view(-1, self.buffer.shape[2]).index_select(0, rows)

@@ -44,7 +44,8 @@ def _replace_band(heights, band, scale, generator):
 @register("gaussian")
 def gaussian(heights, level, shape, generator=None, *, scale=1.0, sign=None):
     """Additive noise, std = level * scale (level 0.1 is the training noise)."""
-    return heights + _per_robot(level, heights) * scale * _randn(heights, generator)
+    # (level * scale) * draw + heights, evaluated in place in the fresh draw
+    return _randn(heights, generator).mul_(_per_robot(level, heights) * scale).add_(heights)
 
 
 @register("forward")
