@@ -278,6 +278,18 @@ def test_compute_applies_weight_and_dt():
     torch.testing.assert_close(total2, total)
 
 
+def test_total_is_clipped_at_zero_unless_disabled():
+    s = neutral_state()
+    _set(base_lin_vel=[[0.0, 0.0, 0.5], [0.0, 0.0, 0.0]], delta_yaw=[0.0, 0.0])(s)
+    weights = {"lin_vel_z": -1.0, "tracking_yaw": 0.1}
+    # robot 0: -1 * 0.02 * 0.25 + 0.1 * 0.02 * 1 = -0.003 -> clipped to 0; robot 1: 0 + 0.002 = 0.002
+    clipped, per_term = RewardComputer(weights, 0.02).compute(s)
+    torch.testing.assert_close(clipped, torch.tensor([0.0, 0.002]))
+    torch.testing.assert_close(per_term["lin_vel_z"], torch.tensor([-0.005, 0.0]))  # terms stay unclipped
+    raw, _ = RewardComputer(weights, 0.02, RewardParamsCfg(only_positive_rewards=False)).compute(s)
+    torch.testing.assert_close(raw, torch.tensor([-0.003, 0.002]))
+
+
 def test_zero_weight_terms_are_not_evaluated(monkeypatch):
     def broken(s):
         raise AssertionError("a weight-0 term was evaluated")

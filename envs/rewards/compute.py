@@ -1,5 +1,7 @@
 """Weighted sum of the reward terms: total = sum_i weight_i * dt * term_i (legged_gym's dt scaling).
 
+With `RewardParamsCfg.only_positive_rewards` (the default, as legged_gym) the total is clipped at 0.
+
 Multiplying by the policy dt makes a weight a rate per second: the return over an episode of fixed
 duration does not change with the control frequency. Terms with weight 0 are not evaluated at all.
 """
@@ -75,4 +77,6 @@ class RewardComputer:
             value = REWARDS[name](s) * scale
             per_term[name] = value
             total = total + value
+        if self.params.only_positive_rewards:
+            total = total.clamp_min(0.0)
         return total, per_term

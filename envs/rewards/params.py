@@ -31,6 +31,10 @@ class RewardParamsCfg:
     # soft torque limits: factor * actuator limit; below 1 because MuJoCo clips torques at the hard limit,
     # so at 1.0 the torque_limits term could never fire
     soft_torque_limit_factor: float = 0.9
+    # clip the summed step reward at 0 from below (legged_gym's `only_positive_rewards`, inherited by
+    # Extreme Parkour): without it a freshly initialised humanoid, whose penalties outweigh its tracking
+    # rewards, learns that falling early maximises return. Per-term episode logs stay unclipped.
+    only_positive_rewards: bool = True
 
     def __post_init__(self) -> None:
         for name in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor", "soft_torque_limit_factor"):
