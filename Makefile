@@ -7,9 +7,8 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): setup.py requirements-cpu.txt
 	python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements-cpu.txt
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e ".[test,video]"
 	touch $(STAMP)
 
 .PHONY: install test demo bench

@@ -20,5 +20,5 @@ setup(
         "tqdm>=4.66",
         "imageio>=2.34",
     ],
-    extras_require={"test": ["pytest>=8"], "export": ["onnx>=1.16"]},
+    extras_require={"test": ["pytest>=8"], "video": ["imageio-ffmpeg>=0.5"]},
 )
