@@ -195,8 +195,10 @@ class ParkourEnv(VecEnv):
         must(mujoco.mjtObj.mjOBJ_BODY, robot.base_body, "body")
         self._foot_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.foot_bodies])
         self._knee_bodies = np.array([must(mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in robot.knee_bodies])
+        self._feet_knee_bodies = torch.from_numpy(np.concatenate([self._foot_bodies, self._knee_bodies])).long()
         self._sole_sites = np.array([[must(mujoco.mjtObj.mjOBJ_SITE, s, "site") for s in foot]
                                      for foot in robot.foot_sole_sites])
+        self._sole_site_index = torch.from_numpy(self._sole_sites).long()  # (2, K), indexes site_xpos rows
         force_cols = []
         for body in robot.collision_bodies:
             sid = must(mujoco.mjtObj.mjOBJ_SENSOR, f"contact_{body}", "contact sensor")
@@ -224,25 +226,29 @@ class ParkourEnv(VecEnv):
             self._t_site_xpos = torch.from_numpy(b.site_xpos)
 
     def _read_state(self) -> None:
-        """All per-robot state of the current physics step as float32 torch tensors on `device`."""
+        """All per-robot state of the current physics step as float32 torch tensors on `device`.
+
+        Each backend array is converted once (float64 -> float32); the named fields are views into it."""
         dev, f32, a = self.device, torch.float32, self.num_actions
-        qpos, qvel = self._t_qpos, self._t_qvel
-        self.base_pos = qpos[:, 0:3].to(dev, f32)
-        self.base_quat = qpos[:, 3:7].to(dev, f32)
-        self.joint_pos = qpos[:, 7:7 + a].to(dev, f32)
-        self.base_lin_vel_world = qvel[:, 0:3].to(dev, f32)
-        self.base_ang_vel = qvel[:, 3:6].to(dev, f32)  # free joint: already in the body frame
-        self.joint_vel = qvel[:, 6:6 + a].to(dev, f32)
+        qpos = self._t_qpos[:, :7 + a].to(dev, f32)
+        qvel = self._t_qvel[:, :6 + a].to(dev, f32)
+        self.base_pos = qpos[:, 0:3]
+        self.base_quat = qpos[:, 3:7]
+        self.joint_pos = qpos[:, 7:7 + a]
+        self.base_lin_vel_world = qvel[:, 0:3]
+        self.base_ang_vel = qvel[:, 3:6]  # free joint: already in the body frame
+        self.joint_vel = qvel[:, 6:6 + a]
         self.base_lin_vel = quat_rotate_inverse(self.base_quat, self.base_lin_vel_world)
         self.projected_gravity = quat_rotate_inverse(self.base_quat, self._gravity_dir)
         self.base_yaw = yaw_from_quat(self.base_quat)
         self.torques = self._t_force.to(dev, f32)
         # MuJoCo's contact sensor (body1 = the link, netforce) reports, in the world frame, the force the
         # link exerts on what it touches; the force ON the link is its negative (support force: +z)
-        self.contact_forces = -self._t_sensordata[:, self._force_cols].to(dev, f32)  # (N, B, 3)
-        self.feet_pos = self._t_xpos[:, self._foot_bodies].to(dev, f32)
-        self.knee_pos = self._t_xpos[:, self._knee_bodies].to(dev, f32)
-        self.feet_sole_z = self._t_site_xpos[:, self._sole_sites, 2].to(dev, f32)
+        self.contact_forces = self._t_sensordata[:, self._force_cols].to(dev, f32).neg_()  # (N, B, 3)
+        feet_and_knees = self._t_xpos[:, self._feet_knee_bodies].to(dev, f32)  # (N, 4, 3): feet, then knees
+        self.feet_pos = feet_and_knees[:, 0:2]
+        self.knee_pos = feet_and_knees[:, 2:4]
+        self.feet_sole_z = self._t_site_xpos[:, self._sole_site_index, 2].to(dev, f32)
         terrain_under = self._physical_heights(self.base_pos[:, None, :2])[:, 0]
         self.base_height = self.base_pos[:, 2] - terrain_under
 
