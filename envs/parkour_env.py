@@ -115,6 +115,7 @@ class ParkourEnv(VecEnv):
         self.actor_scanner = HeightScanner.from_cfg(cfg.heightmap.actor, dev)
         self.critic_scanner = HeightScanner.from_cfg(cfg.heightmap.critic, dev)
         self._actor_in_critic = self._subset_index()
+        self._actor_block = self._subset_block(self._actor_in_critic)
         self._perceived_is_physical = True  # until set_perceived_grid replaces the perceived copy
         self.perception = Perception(cfg.perception, self.num_envs, (self.actor_scanner.nx, self.actor_scanner.ny),
                                      self.dt, dev, seed=self.seed + 1)
@@ -224,6 +225,7 @@ class ParkourEnv(VecEnv):
             self._t_sensordata = torch.from_numpy(b.sensordata)
             self._t_xpos = torch.from_numpy(b.xpos)
             self._t_site_xpos = torch.from_numpy(b.site_xpos)
+        self._t_ctrl = torch.from_numpy(b.ctrl)  # writable: the PD targets go here
 
     def _read_state(self) -> None:
         """All per-robot state of the current physics step as float32 torch tensors on `device`.
@@ -281,7 +283,7 @@ class ParkourEnv(VecEnv):
             shown = bool(visible.any())
             if self._actor_in_critic is not None and self._perceived_is_physical:
                 idx = self._actor_in_critic
-                actor = static.index_select(1, idx)
+                actor = self._pick_actor_cells(static)
                 if shown:
                     pts = critic_pts if critic_pts is not None else self.critic_scanner.world_points(pos, yaw)
                     actor = self.obstacles.apply(actor, pts.index_select(1, idx), visible)
@@ -307,6 +309,27 @@ class ParkourEnv(VecEnv):
         d = torch.cdist(a.double(), c.double())
         best = d.min(dim=1)
         return best.indices if bool((best.values < 1e-6).all()) else None
+
+    def _subset_block(self, idx: torch.Tensor | None) -> tuple[slice, slice] | None:
+        """(rows, cols) of the critic's (nx, ny) grid that hold the actor's cells in order, when they form
+        one rectangular block (as for the default patterns); None otherwise."""
+        if idx is None:
+            return None
+        a, c = self.actor_scanner, self.critic_scanner
+        x0, y0 = divmod(int(idx[0]), c.ny)
+        block = (torch.arange(x0, x0 + a.nx)[:, None] * c.ny + torch.arange(y0, y0 + a.ny)).reshape(-1)
+        if x0 + a.nx > c.nx or y0 + a.ny > c.ny or not torch.equal(block.to(idx.device), idx):
+            return None
+        return slice(x0, x0 + a.nx), slice(y0, y0 + a.ny)
+
+    def _pick_actor_cells(self, critic_values: torch.Tensor) -> torch.Tensor:
+        """The actor's cells (N, Ka) out of values at the critic's points (N, Kc): a block copy when the
+        actor's pattern is a rectangle of the critic's, a gather otherwise."""
+        if self._actor_block is None:
+            return critic_values.index_select(1, self._actor_in_critic)
+        rows, cols = self._actor_block
+        c = self.critic_scanner
+        return critic_values.view(-1, c.nx, c.ny)[:, rows, cols].reshape(critic_values.shape[0], -1)
 
     @property
     def terrain_levels(self) -> torch.Tensor:
@@ -351,7 +374,7 @@ class ParkourEnv(VecEnv):
         actions = torch.clamp(actions, -clip, clip)
         self.actions = actions
         targets = self.default_joint_pos + self.action_scale * actions
-        self._ctrl[:] = targets.detach().cpu().double().numpy()
+        self._t_ctrl.copy_(targets.detach())  # float32 -> the backend's float64 ctrl, in place
         self.common_step_counter += 1
         self.domain_rand.maybe_push(self.common_step_counter)
         self.backend.step(self.decimation)
@@ -389,6 +412,8 @@ class ParkourEnv(VecEnv):
             min_feet_distance=float(self.robot.min_feet_distance), params=self.reward_computer.params,
         )
         rewards, per_term = self.reward_computer.compute(inputs)
+        # the env fills RewardInputs the same way every step: its shapes are checked on the first step only
+        self.reward_computer.validate_inputs = False
         rewards = torch.where(failed, torch.zeros_like(rewards), rewards)
         for name, value in per_term.items():
             self.episode_sums[name] += torch.where(failed, torch.zeros_like(value), value)
@@ -438,7 +463,8 @@ class ParkourEnv(VecEnv):
         if len(done_ids) > 0:
             self.reset_idx(done_ids)
             self._read_state()
-        self.obs_buf = self._observations(done_ids)
+        # update() above already computed c_t from these poses; only resets change them
+        self.obs_buf = self._observations(done_ids, commands_current=len(done_ids) == 0)
         return self.obs_buf, self.rew_buf, dones.to(torch.long), self.extras
 
     # ------------------------------------------------------------------ resets
@@ -508,12 +534,15 @@ class ParkourEnv(VecEnv):
             setattr(self, name, torch.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0))
 
     # ------------------------------------------------------------------ observations
-    def _observations(self, reset_ids: torch.Tensor) -> TensorDict:
+    def _observations(self, reset_ids: torch.Tensor, commands_current: bool = False) -> TensorDict:
+        """Observation groups of the current state; `commands_current`: c_t is already up to date."""
         actor, critic = self._heightmaps()
         if actor is not None:
             actor = self.perception.apply(actor, self.terrain_levels)
+        command = self.commands.command if commands_current else \
+            self.commands.compute(self.base_pos[:, :2], self.base_yaw)
         return self.obs_builder.build(
-            command=self.commands.compute(self.base_pos[:, :2], self.base_yaw),
+            command=command,
             dof_pos_rel=self.joint_pos - self.default_joint_pos, dof_vel=self.joint_vel,
             ang_vel=self.base_ang_vel, gravity=self.projected_gravity, last_action=self.last_actions,
             base_lin_vel=self.base_lin_vel, actor_heights=actor, critic_heights=critic, reset_ids=reset_ids)

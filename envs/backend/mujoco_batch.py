@@ -144,8 +144,9 @@ class MujocoBatchBackend(SimBackend):
         self._qvel[ids] = qvel
         b.forward(ids, stage=_STAGE_VEL)
         self._failed[ids] = False
-        for i in ids.tolist():
-            self._messages.pop(i, None)
+        if self._messages:
+            for i in np.intersect1d(ids, np.fromiter(self._messages, dtype=np.int64, count=len(self._messages))).tolist():
+                del self._messages[i]
         self._warn_seen[ids] = self._warning_counts()[ids]
 
     def step(self, nstep: int = 1) -> None:
