@@ -1,7 +1,7 @@
 """Env throughput against raw physics on the same compiled model, side by side in one run.
 
   python bench/env_throughput.py --robot g1 --num-envs 512 --threads 2 [--steps K] [--env-only]
-      [--repeats R] [--compare-backends] [--profile]
+      [--repeats R] [--compare-backends] [--profile] [--sections]
 
 (a) raw physics: a `mujoco.batch.Batch` of the env's own model (robot + terrain + obstacle), the same
     number of sims and threads, `step(nstep=decimation)` only, replaying each env step right after it
@@ -12,7 +12,10 @@
 Repeats are interleaved (raw, env, raw, env, ...) and medians reported; thread scaling runs both at 1
 thread and at --threads. The last line is exactly `ratio=<env/raw>` (3 decimals) at --threads.
 `--compare-backends` also times the alternatives to the batch (a Python ThreadPoolExecutor over per-sim
-mj_step, and mujoco.rollout); `--profile` prints where the env step's time goes.
+mj_step, and mujoco.rollout); `--profile` prints where the env step's time goes (cProfile);
+`--sections` splits the env step into its parts (physics, state read, heightmaps, perception,
+observations, rewards, commands, resets): wall and main-thread CPU ms per step, the CPU figure being
+the robust one on a shared machine.
 """
 from __future__ import annotations
 
@@ -156,6 +159,48 @@ def profile_env(env, calls: int, top: int = 25) -> str:
     return out.getvalue()
 
 
+SECTIONS = {  # label: (attribute path on the env, method)
+    "physics (backend.step)": ("backend", "step"),
+    "state read (_read_state)": ("", "_read_state"),
+    "heightmaps (_heightmaps)": ("", "_heightmaps"),
+    "perception (Perception.apply)": ("perception", "apply"),
+    "observation groups (ObservationBuilder.build)": ("obs_builder", "build"),
+    "rewards (RewardComputer.compute)": ("reward_computer", "compute"),
+    "goal commands (GoalCommands.update)": ("commands", "update"),
+    "resets (reset_idx)": ("", "reset_idx"),
+}
+
+
+def section_times(env, calls: int) -> tuple[dict[str, tuple[float, float]], tuple[float, float]]:
+    """({section: (wall s, main-thread CPU s) per env step}, (wall, CPU) of the whole step), measured by
+    wrapping the env's methods for `calls` random-action steps. Sections nest (resets include a state
+    read), so they do not add up to the step; the step minus physics is the env's own work."""
+    spent: dict[str, list[float]] = {label: [0.0, 0.0] for label in SECTIONS}
+    wrapped = []
+    for label, (owner, name) in SECTIONS.items():
+        obj = getattr(env, owner) if owner else env
+        inner = getattr(obj, name)
+
+        def timed(*args, _inner=inner, _acc=spent[label], **kwargs):
+            w, c = time.perf_counter(), time.thread_time()
+            try:
+                return _inner(*args, **kwargs)
+            finally:
+                _acc[0] += time.perf_counter() - w
+                _acc[1] += time.thread_time() - c
+
+        setattr(obj, name, timed)
+        wrapped.append((obj, name))
+    try:
+        w, c = time.perf_counter(), time.thread_time()
+        run_env(env, calls)
+        total = ((time.perf_counter() - w) / calls, (time.thread_time() - c) / calls)
+    finally:
+        for obj, name in wrapped:
+            delattr(obj, name)
+    return {label: (v[0] / calls, v[1] / calls) for label, v in spent.items()}, total
+
+
 def measure(robot: str, num_envs: int, thread_counts: list[int], steps: int, repeats: int, env_only: bool):
     """{threads: (raw median or None, env median)} and the envs (one per thread count)."""
     import torch
@@ -273,6 +318,7 @@ def main(argv=None) -> None:
     p.add_argument("--env-only", action="store_true", help="skip the env: raw physics and its scaling only")
     p.add_argument("--compare-backends", action="store_true")
     p.add_argument("--profile", action="store_true", help="cProfile of the env step at --threads")
+    p.add_argument("--sections", action="store_true", help="wall and CPU ms of each part of the env step")
     args = p.parse_args(argv)
     if args.num_envs < 1 or args.threads < 1 or args.steps < 1 or args.repeats < 1:
         p.error("--num-envs, --threads, --steps and --repeats must be >= 1")
@@ -311,6 +357,14 @@ def main(argv=None) -> None:
             print(f"backend alternative {name:>30}: {rate:9.0f} env-steps/s")
     if args.profile:
         print(profile_env(env, args.steps))
+    if args.sections:
+        parts, (wall, cpu) = section_times(env, args.steps)
+        print(f"{'env step section':>46} | {'wall ms':>7} | {'CPU ms':>7}  (main thread, per env step)")
+        for label, (w, c) in parts.items():
+            print(f"{label:>46} | {w * 1e3:7.2f} | {c * 1e3:7.2f}")
+        phys_w, phys_c = parts["physics (backend.step)"]
+        print(f"{'whole step':>46} | {wall * 1e3:7.2f} | {cpu * 1e3:7.2f}")
+        print(f"{'env own work (step - physics)':>46} | {(wall - phys_w) * 1e3:7.2f} | {(cpu - phys_c) * 1e3:7.2f}")
     raw, rate = results[args.threads]
     print(f"ratio={rate / raw:.3f}" if raw is not None else "ratio=nan")
 

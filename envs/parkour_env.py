@@ -156,7 +156,10 @@ class ParkourEnv(VecEnv):
         self.last_actions = torch.zeros(n, a, device=dev)
         self.last_joint_vel = torch.zeros(n, a, device=dev)
         self.rew_buf = torch.zeros(n, device=dev)
-        self.episode_sums = {name: torch.zeros(n, device=dev) for name in self.reward_computer.names}
+        # per-term episode sums: one (terms, N) matrix, updated with one op per step; the dict holds its rows
+        self._episode_sum_rows = torch.zeros(len(self.reward_computer.names), n, device=dev)
+        self.episode_sums = dict(zip(self.reward_computer.names, self._episode_sum_rows.unbind(0)))
+        self._episode_reward_keys = [f"Episode_Reward/{name}" for name in self.reward_computer.names]
         self.terrain_rows, self.terrain_cols = initial_tiles(n, cfg.terrain, self.generator, dev)
         self.terrain_levels_table = torch.tensor(self.terrain.levels, dtype=torch.float32, device=dev)
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
@@ -415,8 +418,9 @@ class ParkourEnv(VecEnv):
         # the env fills RewardInputs the same way every step: its shapes are checked on the first step only
         self.reward_computer.validate_inputs = False
         rewards = torch.where(failed, torch.zeros_like(rewards), rewards)
-        for name, value in per_term.items():
-            self.episode_sums[name] += torch.where(failed, torch.zeros_like(value), value)
+        if per_term:
+            terms = torch.stack(list(per_term.values()))  # (terms, N), in episode_sums order
+            self._episode_sum_rows += terms.masked_fill_(failed, 0.0)
         self.rew_buf = rewards
 
         # terminations
@@ -452,8 +456,8 @@ class ParkourEnv(VecEnv):
             log["/collision_ratio"] = ep["collision_ratio"].mean()
             log["/success_rate"] = ep["success"].float().mean()
             log["/fall_rate"] = ep["fell"].float().mean()
-            for name, sums in self.episode_sums.items():
-                log[f"Episode_Reward/{name}"] = sums[done_ids].mean() / self.cfg.episode_length_s
+            ended = self._episode_sum_rows.index_select(1, done_ids).mean(dim=1) / self.cfg.episode_length_s
+            log.update(zip(self._episode_reward_keys, ended.unbind(0)))
             self.extras["episode_metrics"] = ep
         log["/sim_failures"] = torch.tensor(float(self.sim_failures))
         self.extras["log"] = log
@@ -496,8 +500,7 @@ class ParkourEnv(VecEnv):
         self.last_actions[ids] = 0.0
         self.last_joint_vel[ids] = torch.from_numpy(qvel[:, 6:6 + self.num_actions]).to(self.device, torch.float32)
         self.episode_length_buf[ids] = 0
-        for sums in self.episode_sums.values():
-            sums[ids] = 0.0
+        self._episode_sum_rows[:, ids] = 0.0
         self._first_reset = False
 
     def _initial_state(self, spawn: np.ndarray, first_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

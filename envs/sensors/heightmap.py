@@ -35,7 +35,7 @@ class HeightScanner:
         gx, gy = torch.meshgrid(xs, ys, indexing="ij")  # ij: x major, so flatten gives ix * ny + iy
         self.local_points = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1).to(device)  # (K, 2)
         self._local_device: torch.device | None = None  # device of the cached local x/y columns
-        self._work_key: tuple | None = None  # (N, dtype, device) of the reused buffers of `surface`
+        self._work_key: tuple | None = None  # (N, dtypes, device) of the reused buffers of `surface`
         self._work: tuple = ()
 
     @classmethod
@@ -63,12 +63,14 @@ class HeightScanner:
         self._check_pose(base_pos, base_yaw)
         cos, sin = torch.cos(base_yaw)[:, None], torch.sin(base_yaw)[:, None]
         px, py = self._local_xy(base_pos.device)
-        fx, fy, tmp, index = self._workspace(base_pos, cos, px)
+        fx, fy, tmp, index = self._workspace(base_pos, cos, px, grid.index_dtype)
         torch.mul(cos, px, out=fx).add_(base_pos[:, 0:1]).sub_(torch.mul(sin, py, out=tmp))  # world x
         torch.mul(sin, px, out=fy).add_(base_pos[:, 1:2]).add_(torch.mul(cos, py, out=tmp))  # world y
         grid.cell_coord_(fx, 0)
         grid.cell_coord_(fy, 1)
-        return grid.take(grid.flat_index_(fx, fy, out=index))
+        # finite poses give finite points: the per-point NaN guard is then not needed
+        finite = bool(torch.isfinite(base_pos[:, :2]).all()) and bool(torch.isfinite(base_yaw).all())
+        return grid.take(grid.flat_index_(fx, fy, out=index, finite=finite))
 
     def scan(self, grid: HeightGrid, base_pos: torch.Tensor, base_yaw: torch.Tensor,
              return_points: bool = False):
@@ -91,14 +93,14 @@ class HeightScanner:
             self._local_device = device
         return self._px, self._py
 
-    def _workspace(self, base_pos: torch.Tensor, cos: torch.Tensor, px: torch.Tensor):
-        """Reused (N, K) buffers (x, y, scratch, int64 cell index), reallocated only when N, dtype or device change."""
+    def _workspace(self, base_pos: torch.Tensor, cos: torch.Tensor, px: torch.Tensor, index_dtype: torch.dtype):
+        """Reused (N, K) buffers (x, y, scratch, cell index), reallocated only when N, dtypes or device change."""
         dtype = torch.promote_types(torch.result_type(cos, px), base_pos.dtype)
-        key = (base_pos.shape[0], dtype, base_pos.device)
+        key = (base_pos.shape[0], dtype, index_dtype, base_pos.device)
         if self._work_key != key:
             shape = (base_pos.shape[0], self.num_points)
             floats = [torch.empty(shape, dtype=dtype, device=base_pos.device) for _ in range(3)]
-            self._work = (*floats, torch.empty(shape, dtype=torch.long, device=base_pos.device))
+            self._work = (*floats, torch.empty(shape, dtype=index_dtype, device=base_pos.device))
             self._work_key = key
         return self._work
 

@@ -90,17 +90,27 @@ class HeightGrid:
         n = self.heights.shape[axis]
         return u.sub_(self.origin[axis]).div_(self.resolution).add_(0.5).clamp_(0, n - 1)
 
-    def flat_index_(self, fx: torch.Tensor, fy: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    def flat_index_(self, fx: torch.Tensor, fy: torch.Tensor, out: torch.Tensor | None = None,
+                    finite: bool = False) -> torch.Tensor:
         """Nearest-cell coordinates from `cell_coord_` (consumed: both are edited) -> the row-major index
-        ix * ny + iy of each cell into `heights.view(-1)`, int64 (written into `out` when given, a
-        preallocated int64 tensor of their shape). A NaN point reads cell 0 rather than indexing out of range."""
+        ix * ny + iy of each cell into `heights.view(-1)`: int64, or written into `out` (a preallocated
+        int64 or int32 tensor of their shape). A NaN point reads cell 0 rather than indexing out of
+        range; `finite=True` promises there is none (the caller checked its inputs) and skips that pass."""
         ny = self.heights.shape[1]
         if out is None:
             out = torch.empty(fx.shape, dtype=torch.long, device=fx.device)
         if self.heights.numel() <= _FLOAT32_EXACT_INT:  # integer arithmetic in float32 is exact here
-            return out.copy_(fx.trunc_().mul_(ny).add_(fy.trunc_()).nan_to_num_(0.0))
-        out.copy_(fx.nan_to_num_(0.0)).mul_(ny)
-        return out.add_(fy.nan_to_num_(0.0).long())
+            flat = fx.trunc_().mul_(ny).add_(fy.trunc_())
+            return out.copy_(flat if finite else flat.nan_to_num_(0.0))
+        if out.dtype != torch.long:
+            raise ValueError(f"a grid of {self.heights.numel()} cells needs an int64 index, got {out.dtype}")
+        out.copy_(fx if finite else fx.nan_to_num_(0.0)).mul_(ny)
+        return out.add_((fy if finite else fy.nan_to_num_(0.0)).long())
+
+    @property
+    def index_dtype(self) -> torch.dtype:
+        """The narrowest integer type `flat_index_` can write this grid's indices into (int32 gathers faster)."""
+        return torch.int32 if self.heights.numel() <= _FLOAT32_EXACT_INT else torch.long
 
     def take(self, flat_index: torch.Tensor) -> torch.Tensor:
         """Heights at row-major cell indices (any shape) -> same shape, on the index's device."""
