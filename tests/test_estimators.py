@@ -9,6 +9,8 @@ import torch
 from fake_env import FakeParkourEnv
 from rsl_rl.algorithms import PPO
 from vbcom.config import PolicyCfg, TrainCfg, learning_dict
+from vbcom.networks import VELOCITY_ESTIMATE
+from vbcom.ppo import resolve_update_threads, torch_threads
 from vbcom.runner import VBComRunner
 
 SMALL = dict(actor_hidden_dims=[64, 64], critic_hidden_dims=[64, 64], terrain_encoder_dims=[32, 16],
@@ -127,3 +129,144 @@ def test_bf16_update_keeps_output_layers_in_float32():
     assert all(t.dtype == torch.float32 for t in mixed)
     for a, b in zip(exact, mixed):
         torch.testing.assert_close(b, a, rtol=0.05, atol=0.05)
+
+
+# --- the rollout's velocity estimate, reused by the PPO update ------------------------------------------
+def test_stored_velocity_estimates_are_the_estimator_on_the_stored_history():
+    alg = _runner_with_rollout().alg
+    history = alg.storage.observations["proprio_history"]
+    with torch.no_grad():
+        recomputed = alg.actor.core.velocity_estimator(history.flatten(0, 1)).view_as(alg.velocity_estimates)
+    torch.testing.assert_close(alg.velocity_estimates, recomputed, rtol=1e-6, atol=1e-6)
+    assert alg.velocity_estimates.abs().sum() > 0  # one per step and env, not the zero initial buffer
+
+
+def test_actor_uses_a_given_velocity_estimate_instead_of_recomputing_it():
+    alg = _runner_with_rollout().alg
+    obs = alg.storage.observations[0]
+    with torch.no_grad():
+        own = alg.actor(obs)
+        velocity = alg.actor.core.velocity_estimator(obs["proprio_history"])
+        given_same = alg.actor(obs.copy().set(VELOCITY_ESTIMATE, velocity))
+        given_other = alg.actor(obs.copy().set(VELOCITY_ESTIMATE, velocity + 1.0))
+    torch.testing.assert_close(given_same, own, rtol=0, atol=0)
+    assert (given_other - own).abs().max() > 1e-3
+
+
+def test_update_sees_the_behaviour_policy_although_the_estimator_moved():
+    # after the estimator epochs the recomputed estimate differs; with the stored one the actor's
+    # log-probabilities of the stored actions are still those of the rollout (PPO ratio 1)
+    alg = _runner_with_rollout(estimator_lr=1e-2).alg
+    alg.update_estimators()
+    st = alg.storage
+    obs = st.observations.flatten(0, 1)
+    actions, old_log_prob = st.actions.flatten(0, 1), st.actions_log_prob.flatten(0, 1).squeeze(-1)
+    with torch.no_grad():
+        alg.actor(obs.copy().set(VELOCITY_ESTIMATE, alg.velocity_estimates.flatten(0, 1)), stochastic_output=True)
+        with_stored = alg.actor.get_output_log_prob(actions)
+        alg.actor(obs, stochastic_output=True)
+        recomputed = alg.actor.get_output_log_prob(actions)
+    torch.testing.assert_close(with_stored, old_log_prob, rtol=1e-5, atol=1e-4)
+    assert (recomputed - old_log_prob).abs().max() > 1e-3
+
+
+def test_update_feeds_the_stored_estimates_and_leaves_the_storage_groups_unchanged():
+    alg = _runner_with_rollout().alg
+    seen = []
+    forward = alg.actor.forward
+
+    def recording_forward(obs, *args, **kwargs):
+        seen.append((VELOCITY_ESTIMATE in obs.keys(), "proprio_history" in obs.keys()))
+        return forward(obs, *args, **kwargs)
+
+    alg.actor.forward = recording_forward
+    groups = set(alg.storage.observations.keys())
+    alg.update()
+    num_updates = alg.num_learning_epochs * alg.num_mini_batches
+    assert seen == [(True, False)] * num_updates  # the stored estimate, not the 690-wide history
+    assert set(alg.storage.observations.keys()) == groups == {"proprio", "proprio_history", "heightmap", "critic"}
+
+
+def test_update_moves_every_normaliser_by_the_rollout():
+    torch.manual_seed(0)
+    env = FakeParkourEnv(num_envs=16)
+    train = TrainCfg(num_steps_per_env=4)
+    policy = PolicyCfg(obs_normalization=True, **SMALL)
+    alg = VBComRunner(env, learning_dict(train, policy, robot="fake", num_envs=16), log_dir=None).alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(4):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+        alg.compute_returns(obs)
+    history = alg.storage.observations["proprio_history"].flatten(0, 1).clone()
+    alg.update()
+    core = alg.actor.core
+    for normalizer in (core.proprio_normalizer, core.heightmap_normalizer, core.velocity_estimator.normalizer,
+                       alg.return_estimator.normalizer):
+        assert normalizer.count.item() == 4 * 16
+    # the estimators' normalisers saw the stored history: its mean is the batch mean
+    torch.testing.assert_close(core.velocity_estimator.normalizer.mean, history.mean(0))
+    torch.testing.assert_close(alg.return_estimator.normalizer.mean, history.mean(0))
+
+
+def test_process_env_step_without_act_is_refused():
+    runner = _runner_with_rollout()
+    alg, env = runner.alg, runner.env
+    alg.storage.clear()
+    obs, rew, dones, extras = env.step(torch.zeros(env.num_envs, env.num_actions))
+    with pytest.raises(RuntimeError, match="without a preceding act"):
+        alg.process_env_step(obs, rew, dones, extras)
+
+
+# --- torch threads: all cores for the update, the env's setting for collection ---------------------------
+@pytest.fixture
+def restore_threads():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+def test_update_runs_on_update_threads_and_restores_the_collection_setting(restore_threads):
+    torch.manual_seed(0)
+    env = FakeParkourEnv(num_envs=16)
+    train = TrainCfg(num_steps_per_env=4, update_threads=3)
+    runner = VBComRunner(env, learning_dict(train, PolicyCfg(**SMALL), robot="fake", num_envs=16), log_dir=None)
+    alg = runner.alg
+    during = []
+    estimators = alg.update_estimators
+    alg.update_estimators = lambda: (during.append(torch.get_num_threads()), estimators())[1]
+    torch.set_num_threads(1)  # what the env sets for collection
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(4):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+        alg.compute_returns(obs)
+    alg.update()
+    assert during == [3]
+    assert torch.get_num_threads() == 1
+
+
+def test_threads_are_restored_when_the_block_fails(restore_threads):
+    torch.set_num_threads(1)
+    with pytest.raises(ZeroDivisionError):
+        with torch_threads(2):
+            assert torch.get_num_threads() == 2
+            1 / 0
+    assert torch.get_num_threads() == 1
+
+
+def test_update_threads_zero_means_the_process_cores_shared_among_local_processes(monkeypatch):
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2, 3, 4, 5})
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    assert resolve_update_threads(0) == 6
+    monkeypatch.setenv("LOCAL_WORLD_SIZE", "4")
+    assert resolve_update_threads(0) == 1  # 6 cores // 4 processes
+    monkeypatch.setenv("LOCAL_WORLD_SIZE", "8")
+    assert resolve_update_threads(0) == 1  # never 0
+    assert resolve_update_threads(5) == 5
+    with pytest.raises(ValueError, match="update_threads"):
+        resolve_update_threads(-1)
+    with pytest.raises(ValueError, match="update_threads must be >= 0"):
+        TrainCfg(update_threads=-2)

@@ -77,6 +77,9 @@ class TrainCfg:
     max_iterations: int = 3000
     save_interval: int = 50
     precision: Literal["float32", "bf16"] = "float32"
+    # torch intra-op threads during the update (0: every core this process may use); collection keeps the
+    # env's setting (env.torch_threads), restored after each update
+    update_threads: int = 0
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
@@ -86,6 +89,8 @@ class TrainCfg:
         for name in ("num_steps_per_env", "save_interval", "max_iterations"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.update_threads < 0:
+            raise ValueError(f"update_threads must be >= 0 (0 = every core of the process), got {self.update_threads}")
 
 
 @dataclass

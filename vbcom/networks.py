@@ -24,6 +24,9 @@ from rsl_rl.utils import resolve_nn_activation
 
 # Observation group names (docs/ARCHITECTURE.md, envs/parkour_env.py).
 PROPRIO, HISTORY, HEIGHTMAP, CRITIC = "proprio", "proprio_history", "heightmap", "critic"
+# Not an env group: the rollout-time velocity estimate that VBComPPO stores with each transition and
+# feeds back to the actor in the update (VBComActor.forward uses it when present).
+VELOCITY_ESTIMATE = "velocity_estimate"
 VELOCITY_DIM = 3
 
 
@@ -104,6 +107,11 @@ class VelocityEstimator(nn.Module):
     def forward(self, proprio_history: torch.Tensor) -> torch.Tensor:
         return self.mlp(self.normalizer(proprio_history))
 
+    @torch.jit.unused
+    def update_normalization(self, proprio_history: torch.Tensor) -> None:
+        if isinstance(self.normalizer, EmpiricalNormalization):
+            self.normalizer.update(proprio_history)
+
 
 class ReturnEstimator(nn.Module):
     """Proprioceptive history (N, H*P) -> estimated lambda-return over the switch period (N,)."""
@@ -168,9 +176,12 @@ class ActorCore(nn.Module):
 
     def latent(self, proprio: torch.Tensor, proprio_history: torch.Tensor, heightmap: torch.Tensor) -> torch.Tensor:
         """The MLP input: [proprio, detached velocity estimate (, terrain latent)]."""
+        return self.latent_with_velocity(proprio, self.velocity_estimator(proprio_history), heightmap)
+
+    def latent_with_velocity(self, proprio: torch.Tensor, velocity: torch.Tensor, heightmap: torch.Tensor) -> torch.Tensor:
+        """The MLP input from a given velocity estimate (the one the rollout computed, in the PPO update)."""
         # The estimate is detached: the policy gradient must not train the velocity estimator.
-        velocity = self.velocity_estimator(proprio_history).detach()
-        parts = [self.proprio_normalizer(proprio), velocity]
+        parts = [self.proprio_normalizer(proprio), velocity.detach()]
         if self.uses_heightmap:
             parts.append(self.terrain_encoder(self.heightmap_normalizer(heightmap)))
         return torch.cat(parts, dim=-1)
@@ -189,7 +200,11 @@ class VBComActor(nn.Module):
 
     # --- forward passes --------------------------------------------------------------------------
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
-        latent = self.core.latent(obs[PROPRIO], obs[HISTORY], heightmap_or_empty(obs))
+        """Action mean (or a sample); uses obs["velocity_estimate"] when given instead of recomputing it."""
+        if VELOCITY_ESTIMATE in obs.keys():
+            latent = self.core.latent_with_velocity(obs[PROPRIO], obs[VELOCITY_ESTIMATE], heightmap_or_empty(obs))
+        else:
+            latent = self.core.latent(obs[PROPRIO], obs[HISTORY], heightmap_or_empty(obs))
         mean = mlp_fp32_head(self.core.mlp, latent)
         if stochastic_output:
             self.distribution.update(mean)
@@ -242,9 +257,14 @@ class VBComActor(nn.Module):
         return self.distribution.kl_divergence(old_params, new_params)
 
     def update_normalization(self, obs: TensorDict) -> None:
-        """Update the empirical normalisers (no-op when normalisation is off) from a flat batch of observations."""
+        """Update the policy's empirical normalisers (no-op when normalisation is off) from a flat batch.
+
+        The velocity estimator's normaliser is the estimator's own (VelocityEstimator.update_normalization,
+        called by VBComPPO after the estimator epochs, as the return estimator's), so the PPO update does
+        not need the 690-wide history.
+        """
         core = self.core
-        pairs = [(core.proprio_normalizer, obs[PROPRIO]), (core.velocity_estimator.normalizer, obs[HISTORY])]
+        pairs = [(core.proprio_normalizer, obs[PROPRIO])]
         if core.uses_heightmap:
             pairs.append((core.heightmap_normalizer, obs[HEIGHTMAP]))
         for normalizer, data in pairs:

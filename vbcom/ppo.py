@@ -10,8 +10,20 @@ Each estimator has its own optimiser; both run `estimator_epochs` passes (defaul
 rollout in PPO's number of minibatches, their losses reported as the mean over all minibatches. PPO's own optimiser holds only the policy
 (actor without the velocity estimator) and the critic, so the estimators never touch the policy
 gradient and the policy loss never reaches the estimators.
+
+The velocity estimate the actor saw at rollout time is stored with each transition and fed to the actor
+in the PPO update (obs["velocity_estimate"]) instead of being recomputed from the 690-wide history in
+every minibatch: it is detached anyway, it saves a forward pass per minibatch, and it is exactly what
+the behaviour policy saw, so PPO's probability ratio starts at 1 although the estimator epochs have
+already moved the velocity estimator. Play and export (ActorCore) always compute it themselves.
+
+The update (estimators and PPO) runs with `update_threads` torch threads; collection keeps the env's
+setting (EnvCfg.torch_threads, 1), restored after every update.
 """
 from __future__ import annotations
+
+import os
+from contextlib import contextmanager
 
 import torch
 import torch.nn as nn
@@ -21,10 +33,34 @@ from tensordict import TensorDict
 from rsl_rl.algorithms import PPO
 from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
 
-from vbcom.networks import HISTORY, ObsDims, ReturnEstimator, VBComActor, build_networks
+from vbcom.networks import HISTORY, VELOCITY_ESTIMATE, ObsDims, ReturnEstimator, VBComActor, build_networks
 from vbcom.return_targets import compute_return_targets
 
 VELOCITY_TARGET_KEY = "next_base_lin_vel"
+
+
+def resolve_update_threads(requested: int) -> int:
+    """Threads for the update: `requested`, or for 0 this process's cores shared among the processes of
+    this machine (torchrun's LOCAL_WORLD_SIZE), at least 1."""
+    if requested < 0:
+        raise ValueError(f"update_threads must be >= 0 (0 = every core of the process), got {requested}")
+    if requested > 0:
+        return requested
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, cores // max(1, int(os.environ.get("LOCAL_WORLD_SIZE", "1"))))
+
+
+@contextmanager
+def torch_threads(count: int):
+    """Run a block with `count` torch intra-op threads, then restore the previous setting (also on error)."""
+    previous = torch.get_num_threads()
+    if count != previous:
+        torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != previous:
+            torch.set_num_threads(previous)
 
 
 class VBComPPO(PPO):
@@ -47,6 +83,7 @@ class VBComPPO(PPO):
         return_learning_rate: float = 1e-3,
         estimator_max_grad_norm: float = 1.0,
         estimator_epochs: int = 5,
+        update_threads: int = 0,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,
         **ppo_kwargs,
@@ -67,12 +104,25 @@ class VBComPPO(PPO):
         self.beyond_rollout = beyond_rollout
         self.estimator_max_grad_norm = estimator_max_grad_norm
         self.estimator_epochs = estimator_epochs
+        self.update_threads = resolve_update_threads(update_threads)
         steps, envs = storage.num_transitions_per_env, storage.num_envs
         self.velocity_targets = torch.zeros(steps, envs, 3, device=self.device)
+        self.velocity_estimates = torch.zeros(steps, envs, 3, device=self.device)  # what the actor saw
+        self._step_velocity: torch.Tensor | None = None  # estimate of the last act(), stored by process_env_step
         self.raw_rewards = torch.zeros(steps, envs, device=self.device)
         self.return_targets = torch.zeros(steps, envs, device=self.device)
 
     # --- rollout --------------------------------------------------------------------------------
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """rsl-rl's act with the velocity estimate computed once, given to the actor and kept for the update."""
+        velocity = self.actor.core.velocity_estimator(obs[HISTORY]).detach()
+        actor_obs = obs.copy()  # shallow: the env's TensorDict is left as it is
+        actor_obs[VELOCITY_ESTIMATE] = velocity
+        actions = super().act(actor_obs)
+        self.transition.observations = obs  # the storage holds the env's groups only
+        self._step_velocity = velocity
+        return actions
+
     def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
         if VELOCITY_TARGET_KEY not in extras:
             raise KeyError(f"the env must return extras['{VELOCITY_TARGET_KEY}'] (N, 3), the velocity-estimator "
@@ -80,7 +130,11 @@ class VBComPPO(PPO):
         step = self.storage.step
         if step >= self.storage.num_transitions_per_env:
             raise OverflowError("rollout buffer overflow: call update() before adding more transitions")
+        if self._step_velocity is None:
+            raise RuntimeError("process_env_step() without a preceding act(): no velocity estimate to store")
         self.velocity_targets[step].copy_(extras[VELOCITY_TARGET_KEY])
+        self.velocity_estimates[step].copy_(self._step_velocity)
+        self._step_velocity = None
         self.raw_rewards[step].copy_(rewards.view(-1))
         super().process_env_step(obs, rewards, dones, extras)
 
@@ -104,9 +158,20 @@ class VBComPPO(PPO):
 
     # --- update ---------------------------------------------------------------------------------
     def update(self) -> dict[str, float]:
-        """Estimator epochs on the stored rollout, then rsl-rl's PPO update (which clears the storage)."""
-        estimator_losses = self.update_estimators()
-        loss_dict = super().update()
+        """Estimator epochs on the stored rollout, then rsl-rl's PPO update (which clears the storage),
+        on `update_threads` torch threads; the actor gets the rollout's velocity estimates."""
+        observations = self.storage.observations
+        with torch_threads(self.update_threads):
+            estimator_losses = self.update_estimators()
+            # PPO's minibatches gather every stored group: give them the 3-wide estimate, not the history
+            history = observations[HISTORY]
+            del observations[HISTORY]
+            observations[VELOCITY_ESTIMATE] = self.velocity_estimates
+            try:
+                loss_dict = super().update()
+            finally:
+                del observations[VELOCITY_ESTIMATE]
+                observations[HISTORY] = history
         loss_dict.update(estimator_losses)
         return loss_dict
 
@@ -124,9 +189,10 @@ class VBComPPO(PPO):
             order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = order[i * minibatch : (i + 1) * minibatch]
+                batch = history[idx]
                 with autocast:
-                    velocity = self.actor.estimate_velocity(history[idx])
-                    estimate = self.return_estimator.forward_fp32_head(history[idx])
+                    velocity = self.actor.estimate_velocity(batch)
+                    estimate = self.return_estimator.forward_fp32_head(batch)
                 velocity_loss = (velocity.float() - velocity_targets[idx]).pow(2).mean()
                 return_loss = (estimate.float() - return_targets[idx]).pow(2).mean()
                 self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
@@ -134,6 +200,7 @@ class VBComPPO(PPO):
                 velocity_sum += velocity_loss.item()
                 return_sum += return_loss.item()
                 count += 1
+        self.actor.core.velocity_estimator.update_normalization(history)
         self.return_estimator.update_normalization(history)
         return {"velocity_estimator": velocity_sum / count, "return_estimator": return_sum / count}
 

@@ -40,6 +40,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
         return_learning_rate=est.return_learning_rate,
         estimator_max_grad_norm=est.max_grad_norm,
         estimator_epochs=est.num_learning_epochs,
+        update_threads=train.update_threads,
     )
     return {
         "num_steps_per_env": train.num_steps_per_env,

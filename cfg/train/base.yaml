@@ -14,6 +14,11 @@ save_interval: 50
 # 30-iteration learning check (bench/learning_check.py) showed no difference beyond seed noise. float32
 # stays the default until full-length runs have been compared.
 precision: float32
+# torch intra-op threads of the PPO update (estimators + PPO); 0: every core this process may use,
+# shared among torchrun's processes on one machine. The env sets torch to env.torch_threads (1) so that
+# torch does not fight MuJoCo's physics threads during collection; the runner raises it for the update
+# and restores it after (torch.set_num_threads costs ~10 ms per change, twice an iteration).
+update_threads: 0
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
 # TensorBoard event files in the run folder.
