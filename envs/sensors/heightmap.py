@@ -64,8 +64,15 @@ class HeightScanner:
         cos, sin = torch.cos(base_yaw)[:, None], torch.sin(base_yaw)[:, None]
         px, py = self._local_xy(base_pos.device)
         fx, fy, tmp, index = self._workspace(base_pos, cos, px, grid.index_dtype)
-        torch.mul(cos, px, out=fx).add_(base_pos[:, 0:1]).sub_(torch.mul(sin, py, out=tmp))  # world x
-        torch.mul(sin, px, out=fy).add_(base_pos[:, 1:2]).add_(torch.mul(cos, py, out=tmp))  # world y
+        n = base_pos.shape[0]
+        # world x = (base x + cos * px) - sin * py and world y = (base y + sin * px) + cos * py; on the
+        # pattern's grid px depends on the row only and py on the column only, so the products are
+        # formed per row (N, nx) and per column (N, ny) and combined in one broadcast pass per axis
+        xs, ys = self._axes
+        rows_x = torch.mul(cos, xs).add_(base_pos[:, 0:1])[:, :, None]
+        rows_y = torch.mul(sin, xs).add_(base_pos[:, 1:2])[:, :, None]
+        torch.sub(rows_x, torch.mul(sin, ys)[:, None, :], out=fx.view(n, self.nx, self.ny))
+        torch.add(rows_y, torch.mul(cos, ys)[:, None, :], out=fy.view(n, self.nx, self.ny))
         grid.cell_coord_(fx, 0)
         grid.cell_coord_(fy, 1)
         # finite poses give finite points: the per-point NaN guard is then not needed
@@ -86,10 +93,15 @@ class HeightScanner:
             )
 
     def _local_xy(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-        """The pattern's local x and y (K,) on `device`, moved there once."""
+        """The pattern's local x and y (K,) on `device`, moved there once, with its axes (nx,), (ny,)."""
         if self._local_device != device:
             self._px = self.local_points[:, 0].to(device).contiguous()
             self._py = self.local_points[:, 1].to(device).contiguous()
+            grid_x, grid_y = self._px.view(self.nx, self.ny), self._py.view(self.nx, self.ny)
+            self._axes = (grid_x[:, 0].contiguous(), grid_y[0].contiguous())
+            if not (torch.equal(grid_x, self._axes[0][:, None].expand_as(grid_x))
+                    and torch.equal(grid_y, self._axes[1].expand_as(grid_y))):
+                raise ValueError("local_points must be the x-major grid of the pattern's forward and lateral axes")
             self._local_device = device
         return self._px, self._py
 

@@ -77,8 +77,9 @@ class HeightGrid:
         """Nearest-cell heights at world points `xy` (..., 2) -> (...), on `xy`'s device."""
         if xy.shape[-1] != 2:
             raise ValueError(f"xy must have a last dimension of 2 (x, y), got shape {tuple(xy.shape)}")
-        fx = self.cell_coord_(xy[..., 0].clone(), 0)
-        fy = self.cell_coord_(xy[..., 1].clone(), 1)
+        dtype = xy.dtype if xy.is_floating_point() else torch.get_default_dtype()  # integer points: as floats
+        fx = self.cell_coord_(xy[..., 0].to(dtype, copy=True), 0)
+        fy = self.cell_coord_(xy[..., 1].to(dtype, copy=True), 1)
         return self.take(self.flat_index_(fx, fy))
 
     def cell_coord_(self, u: torch.Tensor, axis: int) -> torch.Tensor:
