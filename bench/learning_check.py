@@ -5,8 +5,11 @@
 
 Trains through the real path (train.py's composition, VBComRunner.learn with TensorBoard logging into
 a temporary folder), then reads back Train/mean_reward, Train/mean_episode_length, /terrain_level and
-the estimator losses, and prints their first and last values (averaged over the first and last 5
-logged iterations) and whether each went up or down (return and length should go up, losses down). Not a test: prints figures.
+the estimator losses, and prints their first and last values (averaged over 5 logged iterations after
+the first `--skip`, and over the last 5) and whether each went up or down (return and length should go
+up, losses down). The first iterations are skipped because rsl-rl logs an episode when it ends: in the
+first few rollouts only the episodes that ended early (falls) are complete, so their mean length and
+return are biased low and would fake a rise. Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -50,14 +53,16 @@ def main(argv=None) -> None:
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--iterations", type=int, default=50)
     p.add_argument("--precision", default="float32", choices=["float32", "bf16"])
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=2, help="physics threads and torch threads of the update")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--skip", type=int, default=3, help="first logged iterations left out of 'first'")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     from envs.parkour_env import ParkourEnv
 
     overrides = [f"train.precision={args.precision}", f"env.sim.num_threads={args.threads}",
+                 f"train.update_threads={args.threads}",
                  f"train.save_interval={10 * args.iterations}", *args.overrides]
     resolved = compose(args.robot, args.policy, "flat", run={"num_envs": args.num_envs, "seed": args.seed},
                        overrides=overrides)
@@ -74,10 +79,12 @@ def main(argv=None) -> None:
     env.close()
 
     print(f"\n{args.robot} {args.policy} on flat, {args.num_envs} envs, {args.iterations} iterations, "
-          f"{args.precision}: {elapsed:.0f} s")
+          f"{args.precision}, seed {args.seed}: {elapsed:.0f} s"
+          + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""))
     for name, values in scalars.items():
-        k = min(5, max(1, len(values) // 2))
-        first, last = statistics.mean(values[:k]), statistics.mean(values[-k:])
+        skip = min(args.skip, len(values) // 2)
+        k = min(5, max(1, (len(values) - skip) // 2))
+        first, last = statistics.mean(values[skip:skip + k]), statistics.mean(values[-k:])
         trend = "up" if last > first else "down"
         print(f"{name:>26}: first {first:10.4f}  last {last:10.4f}  ({len(values)} points; {trend})")
 

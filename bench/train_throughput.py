@@ -1,11 +1,13 @@
 """Training throughput: samples/s of a full PPO iteration (collection + update), float32 vs bf16 side by side.
 
   python bench/train_throughput.py [--robot g1] [--policy vision] [--terrain parkour] [--num-envs 1024]
-      [--steps 24] [--threads 2] [--iterations 3] [--warmup 1] [--precisions float32 bf16]
+      [--steps 24] [--threads 2] [--update-threads 0] [--iterations 3] [--warmup 1]
+      [--precisions float32 bf16] [--set train.estimators.num_learning_epochs=2 ...]
 
 One env (cfg/env/base.yaml, the paper's networks from cfg/policy/<p>.yaml), one runner per precision,
 the same calls as OnPolicyRunner.learn (act / env.step / process_env_step for `--steps` steps,
-compute_returns, update), timed separately: collection, learning, total. Env-only samples/s (random
+compute_returns, update), timed separately: collection, learning (and the estimators' share of it), total.
+Collection runs on the env's torch threads (env.torch_threads, 1), the update on train.update_threads. Env-only samples/s (random
 actions, no policy) is measured in the same run for the SPEC target "a full iteration at least half
 the env-only samples/s". Medians over `--iterations` after `--warmup`. Not a test: prints figures.
 """
@@ -30,12 +32,28 @@ def build(args, precision: str, env=None):
     from envs.parkour_env import ParkourEnv
 
     overrides = [f"train.num_steps_per_env={args.steps}", f"train.precision={precision}",
-                 f"env.sim.num_threads={args.threads}"]
+                 f"env.sim.num_threads={args.threads}", f"train.update_threads={args.update_threads}",
+                 *args.overrides]
     resolved = compose(args.robot, args.policy, args.terrain, run={"num_envs": args.num_envs}, overrides=overrides)
     exp = experiment_from_dict(resolved)
     if env is None:
         env = ParkourEnv(exp.env, exp.robot, args.num_envs, device="cpu", seed=0)
     return env, VBComRunner(env, resolved, log_dir=None, device="cpu")
+
+
+def time_estimators(alg) -> list[float]:
+    """Wrap alg.update_estimators to record its wall time per call (the estimators' share of the update)."""
+    times: list[float] = []
+    inner = alg.update_estimators
+
+    def timed():
+        t0 = time.perf_counter()
+        out = inner()
+        times.append(time.perf_counter() - t0)
+        return out
+
+    alg.update_estimators = timed
+    return times
 
 
 def one_iteration(runner: VBComRunner, obs):
@@ -68,18 +86,20 @@ def main(argv=None) -> None:
     p.add_argument("--terrain", default="parkour")
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--steps", type=int, default=24)
-    p.add_argument("--threads", type=int, default=2, help="physics threads and torch intra-op threads")
+    p.add_argument("--threads", type=int, default=2, help="physics threads")
+    p.add_argument("--update-threads", type=int, default=0, help="torch threads of the update (0: all cores)")
     p.add_argument("--iterations", type=int, default=3)
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--precisions", nargs="+", default=["float32", "bf16"], choices=["float32", "bf16"])
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
-    torch.set_num_threads(args.threads)
 
     env, runner = None, None
     results = {}
     for precision in args.precisions:
         env, runner = build(args, precision, env)
         runner.alg.train_mode()
+        estimator_times = time_estimators(runner.alg)
         obs = env.get_observations()
         collect, learn = [], []
         for i in range(args.warmup + args.iterations):
@@ -87,18 +107,20 @@ def main(argv=None) -> None:
             if i >= args.warmup:
                 collect.append(c)
                 learn.append(l)
-        results[precision] = (statistics.median(collect), statistics.median(learn))
+        results[precision] = (statistics.median(collect), statistics.median(learn),
+                              statistics.median(estimator_times[args.warmup:]))
     env_sps = env_only(env, args.steps)
 
     samples = args.num_envs * args.steps
     print(f"{args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = {samples} "
-          f"samples/iteration, {args.threads} threads, median of {args.iterations}")
+          f"samples/iteration, {args.threads} physics threads, update on {runner.alg.update_threads} torch threads, "
+          f"median of {args.iterations}" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"env only (random actions): {env_sps:,.0f} samples/s")
-    print(f"{'precision':>10} {'collect s':>10} {'learn s':>9} {'total s':>8} {'samples/s':>10} {'learn %':>8} "
-          f"{'vs env':>7}")
-    for precision, (c, l) in results.items():
+    print(f"{'precision':>10} {'collect s':>10} {'learn s':>9} {'(estim. s)':>10} {'total s':>8} {'samples/s':>10} "
+          f"{'learn %':>8} {'vs env':>7}")
+    for precision, (c, l, e) in results.items():
         sps = samples / (c + l)
-        print(f"{precision:>10} {c:>10.2f} {l:>9.2f} {c + l:>8.2f} {sps:>10,.0f} {100 * l / (c + l):>7.0f}% "
+        print(f"{precision:>10} {c:>10.2f} {l:>9.2f} {e:>10.2f} {c + l:>8.2f} {sps:>10,.0f} {100 * l / (c + l):>7.0f}% "
               f"{sps / env_sps:>7.2f}")
     env.close()
 
