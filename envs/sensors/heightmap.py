@@ -63,7 +63,7 @@ class HeightScanner:
         self._check_pose(base_pos, base_yaw)
         cos, sin = torch.cos(base_yaw)[:, None], torch.sin(base_yaw)[:, None]
         px, py = self._local_xy(base_pos.device)
-        fx, fy, tmp, index = self._workspace(base_pos, cos, px, grid.index_dtype)
+        fx, fy, index = self._workspace(base_pos, cos, px, grid.index_dtype)
         n = base_pos.shape[0]
         # world x = (base x + cos * px) - sin * py and world y = (base y + sin * px) + cos * py; on the
         # pattern's grid px depends on the row only and py on the column only, so the products are
@@ -106,12 +106,12 @@ class HeightScanner:
         return self._px, self._py
 
     def _workspace(self, base_pos: torch.Tensor, cos: torch.Tensor, px: torch.Tensor, index_dtype: torch.dtype):
-        """Reused (N, K) buffers (x, y, scratch, cell index), reallocated only when N, dtypes or device change."""
+        """Reused (N, K) buffers (x, y, cell index), reallocated only when N, dtypes or device change."""
         dtype = torch.promote_types(torch.result_type(cos, px), base_pos.dtype)
         key = (base_pos.shape[0], dtype, index_dtype, base_pos.device)
         if self._work_key != key:
             shape = (base_pos.shape[0], self.num_points)
-            floats = [torch.empty(shape, dtype=dtype, device=base_pos.device) for _ in range(3)]
+            floats = [torch.empty(shape, dtype=dtype, device=base_pos.device) for _ in range(2)]
             self._work = (*floats, torch.empty(shape, dtype=index_dtype, device=base_pos.device))
             self._work_key = key
         return self._work
