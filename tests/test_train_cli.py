@@ -39,13 +39,13 @@ def test_main_trains_and_returns_a_loadable_checkpoint(tmp_path, capsys):
 
 def test_resolved_configuration_composes_every_layer():
     args = train.parse_args(["--robot", "g1", "--policy", "noisy", "--terrain", "flat",
-                             "--set", "train.estimators.return_target=mc", "--set", "train.precision=bf16"])
+                             "--set", "train.estimators.return_target=mc", "--set", "train.precision=float32"])
     resolved = train.resolve(args)
     assert resolved["robot"]["name"] == "g1"
     assert resolved["env"]["perception"]["mode"] == "noisy_curriculum"
     assert resolved["env"]["terrain"]["terrain_proportions"] == {"flat": 1.0}
     assert resolved["train"]["estimators"]["return_target"] == "mc"
-    assert resolved["train"]["precision"] == "bf16"
+    assert resolved["train"]["precision"] == "float32"
     assert resolved["train"]["algorithm"]["num_learning_epochs"] == 5
     assert resolved["policy"]["actor_hidden_dims"] == [512, 256, 128]
 
@@ -79,3 +79,19 @@ def test_command_line_reports_an_unknown_key_and_fails():
     assert proc.returncode != 0
     assert "unknown key 'train.num_step_per_env'" in proc.stderr
     assert "num_steps_per_env" in proc.stderr  # the suggestion / valid keys
+
+
+@pytest.mark.parametrize("policy", ["vision", "blind", "noisy"])
+def test_policy_files_start_the_actor_at_the_small_action_noise(policy):
+    # rsl-rl's std 1.0 made every clipped step reward 0 on a 29-joint humanoid (cfg/policy comments)
+    import torch
+
+    from vbcom.config import PolicyCfg
+    from vbcom.networks import ObsDims, VBComActor, build_core
+
+    resolved = train.resolve(train.parse_args(["--robot", "g1", "--policy", policy]))
+    assert resolved["policy"]["init_noise_std"] == PolicyCfg().init_noise_std == 0.3
+    dims = ObsDims(proprio=4, proprio_history=8, heightmap=0 if policy == "blind" else 5, critic=6, num_actions=3)
+    cfg = PolicyCfg(type=policy, actor_hidden_dims=[8], terrain_encoder_dims=[4], velocity_estimator_dims=[8])
+    actor = VBComActor(build_core(cfg, dims), 3, cfg.init_noise_std)
+    torch.testing.assert_close(actor.distribution.std_param.detach(), torch.full((3,), 0.3))

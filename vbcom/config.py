@@ -60,7 +60,7 @@ class EstimatorCfg:
     velocity_learning_rate: float = 1.0e-3
     return_learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0
-    num_learning_epochs: int = 5  # passes over the rollout per update (minibatches as PPO's)
+    num_learning_epochs: int = 2  # passes over the rollout per update (minibatches as PPO's; cfg/train/base.yaml)
 
     def __post_init__(self) -> None:
         if self.num_learning_epochs < 1:
@@ -76,7 +76,7 @@ class TrainCfg:
     num_steps_per_env: int = 24
     max_iterations: int = 3000
     save_interval: int = 50
-    precision: Literal["float32", "bf16"] = "float32"
+    precision: Literal["float32", "bf16"] = "bf16"  # measured in cfg/train/base.yaml
     # torch intra-op threads during the update (0: every core this process may use); collection keeps the
     # env's setting (env.torch_threads), restored after each update
     update_threads: int = 0
@@ -104,7 +104,7 @@ class PolicyCfg:
     velocity_estimator_dims: list[int] = field(default_factory=lambda: [512, 256, 32])
     return_estimator_dims: list[int] = field(default_factory=lambda: [512, 256, 128])
     activation: str = "elu"
-    init_noise_std: float = 1.0
+    init_noise_std: float = 0.3  # see cfg/policy/*.yaml: rsl-rl's 1.0 left every clipped reward at 0
     obs_normalization: bool = False
 
     @property

@@ -6,7 +6,7 @@ Single-stage training (paper, "State Estimation" and "Policy Return Estimation")
 - the return estimator (a separate network on the proprioceptive history only) regresses the
   lambda-return over the switch period T built from GAE's returns (vbcom.return_targets), or the
   Monte-Carlo target for the ablation.
-Each estimator has its own optimiser; both run `estimator_epochs` passes (default 5, PPO's) over the
+Each estimator has its own optimiser; both run `estimator_epochs` passes (default 2, cfg/train/base.yaml) over the
 rollout in PPO's number of minibatches, their losses reported as the mean over all minibatches. PPO's own optimiser holds only the policy
 (actor without the velocity estimator) and the critic, so the estimators never touch the policy
 gradient and the policy loss never reaches the estimators.
@@ -82,7 +82,7 @@ class VBComPPO(PPO):
         velocity_learning_rate: float = 1e-3,
         return_learning_rate: float = 1e-3,
         estimator_max_grad_norm: float = 1.0,
-        estimator_epochs: int = 5,
+        estimator_epochs: int = 2,
         update_threads: int = 0,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,

@@ -9,15 +9,21 @@ max_iterations: 3000
 # A checkpoint every save_interval iterations (plus the last one): a crash loses at most this many.
 save_interval: 50
 # float32 | bf16. bf16 runs the update's forward passes (actor, critic, both estimators) under
-# torch.autocast bfloat16, output layers kept in float32; rollouts stay float32. Measured on 2 shared
-# cores (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps): update 11.6 s -> 4.9 s, and a
-# 30-iteration learning check (bench/learning_check.py) showed no difference beyond seed noise. float32
-# stays the default until full-length runs have been compared.
-precision: float32
+# torch.autocast bfloat16 (AMX/AVX512-BF16 on CPU), output layers kept in float32; rollouts stay float32.
+# Learning check, same seed and settings (bench/learning_check.py --threads 1 --iterations 100
+# --set train.estimators.num_learning_epochs=2; g1 blind, flat, 256 envs): mean episode return
+# 1.68 -> 2.53 (float32) vs 1.69 -> 2.52 (bf16), episode length 61.2 -> 73.0 vs 61.2 -> 71.2, velocity
+# estimator loss 0.020 -> 0.0046 vs 0.020 -> 0.0045: no difference beyond seed noise. The update is
+# 2.5x faster (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps, 1 update thread, 2 shared
+# cores: 9.4 s float32 vs 3.8 s bf16), so bf16 is the default; float32 stays available.
+precision: bf16
 # torch intra-op threads of the PPO update (estimators + PPO); 0: every core this process may use,
 # shared among torchrun's processes on one machine. The env sets torch to env.torch_threads (1) so that
 # torch does not fight MuJoCo's physics threads during collection; the runner raises it for the update
-# and restores it after (torch.set_num_threads costs ~10 ms per change, twice an iteration).
+# and restores it after (twice an iteration; a change cost well under 1 ms here). Only count cores that
+# are free: on 2 cores shared with another busy process, 2 update threads took 35-38 s per update
+# against 3.8-9.4 s on 1 thread (the threads wait at every op for the descheduled one), so on a shared
+# machine set it to 1.
 update_threads: 0
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
@@ -52,6 +58,9 @@ estimators:
   velocity_learning_rate: 1.0e-3   # own Adam optimiser; PPO's initial rate
   return_learning_rate: 1.0e-3     # own Adam optimiser; PPO's initial rate
   max_grad_norm: 1.0               # gradient clipping of each estimator, as PPO's
-  # Passes over the rollout per update (in PPO's num_mini_batches). PPO's 5: the paper trains the
-  # estimators alongside the policy. They cost ~45 % of the update at 5; fewer trade accuracy for time.
-  num_learning_epochs: 5
+  # Passes over the rollout per update (in PPO's num_mini_batches). 2, not PPO's 5: each pass is a
+  # forward and backward pass of two 690-wide MLPs over the whole rollout, ~45 % of the update at 5. In the
+  # 100-iteration learning check above the velocity-estimator loss reached the same 0.0045 by iteration
+  # 100 with 2 passes as with 5 passes by iteration 50 (0.004), the return-estimator loss 0.018 vs 0.010;
+  # the estimators then cost 0.9 s instead of ~2.0 s of a bf16 update (1 thread).
+  num_learning_epochs: 2
