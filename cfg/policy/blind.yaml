@@ -11,7 +11,7 @@ policy:
   velocity_estimator_dims: [512, 256, 32]   # then a linear layer to the 3 velocity components
   return_estimator_dims: [512, 256, 128]    # then a linear layer to the scalar return
   activation: elu
-  # Initial std of the Gaussian action distribution. Not rsl-rl's 1.0: with 29 joints the action_rate
+  # Initial std of the Gaussian action distribution. Not rsl-rl's 1.0: with 19-20 joints the action_rate
   # penalty (-0.3/s, the paper's) of std-1.0 noise outweighs every tracking reward, so with the summed
   # reward clipped at 0 (only_positive_rewards) every step's reward was 0 and PPO had no signal (0 % of
   # steps positive at std 1.0, 26 % at 0.5, 93 % at 0.3; g1, flat, zero-mean actions). 0.3 (x action_scale
