@@ -1,6 +1,6 @@
 """SMOKE demo of the whole VB-Com pipeline in a few minutes on 2 CPU cores (`make demo`).
 
-1. trains a vision and a blind policy briefly (train.main, a handful of PPO iterations on 8 robots);
+1. trains a vision and a blind policy briefly (train.main, 25 PPO iterations on 64 robots, about a minute each);
 2. composes them into VB-Com and exports the composite as one TorchScript file;
 3. evaluates VB-Com, Vision and Blind on gap / hurdle / obstacle at noise levels 0 % and 100 %
    (forward shifting), plus a late-obstacle run;
@@ -30,8 +30,8 @@ def train_policy(kind: str, out: Path, iterations: int, num_envs: int, seed: int
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description="VB-Com smoke demo")
     p.add_argument("--out", default=str(REPO / "runs" / "demo"))
-    p.add_argument("--iterations", type=int, default=3, help="PPO iterations per policy")
-    p.add_argument("--num-envs", type=int, default=8, help="robots while training")
+    p.add_argument("--iterations", type=int, default=25, help="PPO iterations per policy")
+    p.add_argument("--num-envs", type=int, default=64, help="robots while training")
     p.add_argument("--episodes", type=int, default=4, help="episodes per evaluation setting")
     p.add_argument("--episode-s", type=float, default=3.0, help="evaluation episode length, s")
     p.add_argument("--seed", type=int, default=1)

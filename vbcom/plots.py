@@ -2,6 +2,7 @@
 level, per-terrain comparison, ablation bars, and training curves from TensorBoard logs."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Optional
 
@@ -27,7 +28,10 @@ def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     if NOTE["text"]:
         fig.subplots_adjust(bottom=0.2)
-        fig.text(0.5, 0.01, NOTE["text"], ha="center", va="bottom", fontsize=9, color="tab:red")
+        # wrapped to the figure's width (about 11 characters per inch at 9 pt), so it is never cut off
+        width = max(20, int(fig.get_figwidth() * 11))
+        fig.text(0.5, 0.01, textwrap.fill(NOTE["text"], width), ha="center", va="bottom", fontsize=9,
+                 color="tab:red")
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
