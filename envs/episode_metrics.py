@@ -70,12 +70,17 @@ class EpisodeMetrics:
         }
         if self.recording and len(ids) > 0:
             self._records.append({k: v.detach().cpu().numpy().copy() for k, v in out.items()})
+        self.clear(ids)
+        return out
+
+    def clear(self, ids: torch.Tensor) -> None:
+        """Start empty accumulators for robots `ids` (every episode start, also a reset that did not
+        come from a finished episode, e.g. `env.reset()` when evaluation begins)."""
         self.steps[ids] = 0
         self.collision_steps[ids] = 0
         self.speed_sum[ids] = 0.0
         self.reward_sum[ids] = 0.0
         self.reach_steps[ids] = 0
-        return out
 
     def pop(self) -> dict[str, np.ndarray]:
         """All episodes recorded since the last pop, as arrays of one entry per episode."""

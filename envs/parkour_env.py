@@ -501,6 +501,7 @@ class ParkourEnv(VecEnv):
         self.last_joint_vel[ids] = torch.from_numpy(qvel[:, 6:6 + self.num_actions]).to(self.device, torch.float32)
         self.episode_length_buf[ids] = 0
         self._episode_sum_rows[:, ids] = 0.0
+        self.metrics.clear(ids)  # a reset outside step() (reset(), set_eval_mode) starts clean metrics too
         self._first_reset = False
 
     def _initial_state(self, spawn: np.ndarray, first_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

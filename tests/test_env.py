@@ -328,6 +328,23 @@ def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
     assert len(env.pop_episode_metrics()["env_id"]) == 0
 
 
+def test_eval_episodes_start_counting_at_the_eval_reset(g1):
+    # 3 training steps, then evaluation: the first recorded episode is the 5 steps (0.1 s at 50 Hz)
+    # after set_eval_mode's reset, not 3 + 5 steps carried over from the interrupted training episode
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=2, seed=0)
+    for _ in range(3):
+        env.step(zeros(env))
+    env.set_eval_mode(level=1.0, terrain_type="flat")
+    rewards = torch.zeros(2)
+    for _ in range(5):
+        _, rew, dones, _ = env.step(zeros(env))
+        rewards += rew
+    assert dones.tolist() == [1, 1]
+    rec = env.pop_episode_metrics()
+    assert rec["episode_steps"].tolist() == [5, 5]
+    assert np.allclose(rec["episode_reward"], rewards.numpy(), atol=1e-6)
+
+
 def test_single_sampling_matches_a_separately_sampled_perceived_map(g1):
     cfg = quiet_cfg(late_obstacle=LateObstacleCfg(perception_lag_s=0.0, default_distance_ahead=0.5))
     shared, separate = ParkourEnv(cfg, g1, num_envs=2, seed=3), ParkourEnv(cfg, g1, num_envs=2, seed=3)
