@@ -78,6 +78,9 @@ class RobotRenderer:
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         self._option = mujoco.MjvOption()
+        # our robot models keep their primitive collision geoms in group 3 (robots/README.md); they are
+        # the robot's only shape for links without a visual geom (pelvis, torso, feet), so draw them too
+        self._option.geomgroup[3] = 1
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance, self.camera.azimuth, self.camera.elevation = distance, azimuth, elevation

@@ -105,3 +105,21 @@ class _nullcontext:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_collision_group_geoms_are_drawn(tmp_path):
+    """Our robots keep primitive collision geoms in group 3 (hidden by MuJoCo's default visual options);
+    they are the only shape of pelvis, torso and feet, so a frame must show them: a pure green group-3
+    box tracked at the image centre colours the centre green."""
+    path = tmp_path / "green.xml"
+    path.write_text(ROBOT_XML.replace('rgba="0.2 0.4 0.9 1"', 'rgba="0 1 0 1" group="3"'))
+    terrain = Terrain(TerrainCfg(num_rows=2, num_cols=2, terrain_proportions={"flat": 1.0}, max_init_level=1))
+    model = build_scene(path, terrain, SimCfg()).model
+    be = MujocoBatchBackend(model, 1, 1)
+    q = model.qpos0.copy()[None]
+    q[:, 0:3] = [2.0, 2.0, 0.6]
+    be.reset(np.arange(1), q, np.zeros((1, model.nv)))
+    with _renderer(be, 0) as r:
+        img = r.frame().astype(int)
+    centre = img[H // 2 - 3:H // 2 + 3, W // 2 - 3:W // 2 + 3].reshape(-1, 3).mean(axis=0)
+    assert centre[1] > centre[0] + 60 and centre[1] > centre[2] + 60, centre
