@@ -60,7 +60,7 @@ def _inputs(steps, n, seed=0):
 
 def test_actions_follow_the_choice_and_period_comes_from_the_checkpoint():
     torch.manual_seed(0)
-    pol = VBComPolicy.from_loaded(_loaded("vision", period=7), _loaded("blind"), num_envs=3)
+    pol = VBComPolicy.from_loaded(_loaded("vision", period=7), _loaded("blind", period=7), num_envs=3)
     assert pol.rule.period == 7 and pol.qd_start == 3 + A and pol.qd_stop == 3 + 2 * A
     pol.vision_actor, pol.blind_actor = Const(1.0), Const(-1.0)
     for inp in _inputs(40, 3):
@@ -123,3 +123,9 @@ def test_bad_checkpoint_pairs_name_expected_and_found():
         VBComPolicy.from_loaded(_loaded("blind"), _loaded("blind"))
     with pytest.raises(ValueError, match="unknown switching option.*valid options"):
         VBComPolicy.from_loaded(_loaded("vision"), _loaded("blind"), aplha=0.1)
+
+
+def test_estimators_of_different_switch_periods_are_refused():
+    # G_v over T = 5 steps and G_b over T = 50 steps are different quantities: comparing them is meaningless
+    with pytest.raises(ValueError, match="vision checkpoint was trained with T = 5, the blind one with T = 50"):
+        VBComPolicy.from_loaded(_loaded("vision", period=5), _loaded("blind", period=50))

@@ -81,7 +81,7 @@ class VBComPolicy(nn.Module):
 
 # --- checkpoint checks and fields ---------------------------------------------------------------------
 def check_pair(vision, blind) -> None:
-    """A vision checkpoint in the vision slot, a blind one in the blind slot, both of one robot."""
+    """A vision checkpoint in the vision slot, a blind one in the blind slot, both of one robot and one T."""
     if vision.policy_type not in VISION_TYPES:
         raise ValueError(f"vision checkpoint: expected policy_type in {list(VISION_TYPES)}, found "
                          f"'{vision.policy_type}'")
@@ -91,6 +91,11 @@ def check_pair(vision, blind) -> None:
     if rv != rb:
         raise ValueError(f"checkpoints of different robots: the vision checkpoint is for '{rv}', the blind one "
                          f"for '{rb}'; expected both for the same robot")
+    # G_v and G_b are compared step by step: both must estimate the return over the same switch period T
+    tv, tb = checkpoint_period(vision), checkpoint_period(blind)
+    if tv != tb:
+        raise ValueError(f"return estimators of different switch periods: the vision checkpoint was trained with "
+                         f"T = {tv}, the blind one with T = {tb}; expected the same T for both")
 
 
 def _robot_name(loaded) -> str:
