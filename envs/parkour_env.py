@@ -481,7 +481,11 @@ class ParkourEnv(VecEnv):
             self.terrain_rows[ids] = self.eval_tiles[0][ids]
             self.terrain_cols[ids] = self.eval_tiles[1][ids]
         elif self.curriculum_enabled and not self._first_reset:
-            self.terrain_rows[ids] = update_rows(self.terrain_rows[ids], self.commands.goals_fraction()[ids],
+            # only robots whose episode ran at least one step are judged: a reset right after another
+            # (env.reset() after an auto-reset, as gymnasium's loop does) has reached 0 goals by
+            # construction and would otherwise move every robot one row down again
+            ran = ids[self.episode_length_buf[ids] > 0]
+            self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], self.commands.goals_fraction()[ran],
                                                  self.cfg.terrain, self.generator)
         rows, cols = self.terrain_rows[ids], self.terrain_cols[ids]
         goals = self.goals_table[rows, cols]  # (n, G, 2)

@@ -315,6 +315,20 @@ def test_curriculum_moves_robots_that_reach_no_goal_down(g1):
     assert env.terrain_rows.tolist() == [0] * 8
 
 
+def test_a_reset_of_a_fresh_episode_does_not_move_the_curriculum(g1):
+    # seed 0 puts some of the 8 robots on row 1 (rows drawn from [0, max_init_level = 1]); an episode
+    # of zero steps says nothing about the robot, so resetting it again keeps every row
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=8, seed=0)
+    rows = env.terrain_rows.clone()
+    assert 1 in rows.tolist()
+    env.reset()
+    env.reset_idx(torch.arange(8))
+    assert torch.equal(env.terrain_rows, rows)
+    env.step(zeros(env))  # one step, 0 of 8 goals (< 0.25): now a reset moves row 1 down to 0
+    env.reset()
+    assert env.terrain_rows.tolist() == [0] * 8
+
+
 def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
     env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=3, seed=0)
     env.set_eval_mode(level=1.0, terrain_type="hurdle")
