@@ -180,3 +180,19 @@ def test_late_obstacle_is_dropped_ahead_of_every_running_robot_once(checkpoints)
     steps_so_far, ids, distance, size = calls[0]
     assert steps_so_far == 5 and distance == 0.8 and size == [0.2, 0.5, 1.5]
     assert ids == [i for i in range(2) if rec.arrays()["active"][5, i]]  # the robots still in their episode
+
+
+def test_evaluation_env_has_no_training_noise_on_the_proprioception():
+    # a checkpoint trained with the default proprio noise (qd +- 1.5 rad/s): the evaluation env turns it off,
+    # keeps the scales, and evaluates perception noise only
+    from envs.config import EnvCfg
+    from robots.configclass import to_dict
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    trained = to_dict(EnvCfg())
+    assert trained["observations"]["noise"]["enabled"] is True
+    env_cfg = eval_env_cfg({"env": trained}, EvalCfg())
+    assert env_cfg.observations.noise.enabled is False
+    assert env_cfg.observations.noise.dof_vel == 1.5 and env_cfg.perception.mode == "eval"
+    assert trained["observations"]["noise"]["enabled"] is True  # the checkpoint's configuration is left as it is

@@ -24,9 +24,13 @@ from vbcom.evaluation.report import SettingResult
 
 def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum,
-    the actor heightmap on (the composite needs it), the protocol's episode length."""
+    no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the
+    only deficiency evaluated is the perception noise of the setting), the actor heightmap on (the
+    composite needs it), the protocol's episode length."""
     env = copy.deepcopy(train_cfg["env"])
     env["perception"] = {**env.get("perception", {}), "mode": "eval", "eval_noise": "gaussian", "eval_level": 0.0}
+    observations = env.setdefault("observations", {})
+    observations["noise"] = {**observations.get("noise", {}), "enabled": False}
     env["curriculum"] = False
     env["heightmap_enabled"] = True
     groups = env.setdefault("observations", {}).setdefault("actor_groups", ["proprio", "heightmap"])
