@@ -105,6 +105,24 @@ def test_proprio_frame_contents(g1):
     assert torch.allclose(critic[:, P:P + 3], 2.0 * env.base_lin_vel, atol=1e-6)
 
 
+def test_standing_feet_carry_the_robots_weight_upward(g1):
+    # contact forces are the forces ON each link (world frame): standing still, the two feet push up
+    # with the robot's weight m g and nothing else touches; m is summed from the model's robot bodies
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
+    m = env.model
+    root = m.body_rootid[env._foot_bodies[0]]
+    weight = float(m.body_mass[m.body_rootid == root].sum()) * 9.81
+    support = []
+    for step in range(20):  # the first ~3 steps are the 2 cm drop onto the floor
+        env.step(zeros(env))
+        feet = env.contact_forces[0, env._feet_in_collision]
+        if step >= 5:
+            assert bool((feet[:, 2] > 0).all())
+        support.append(float(feet[:, 2].sum()))
+    assert np.mean(support[8:]) == pytest.approx(weight, rel=0.05)
+    assert float(env.contact_forces[0, ~env.foot_body_mask].abs().max()) == 0.0
+
+
 def test_robot_over_a_gap_falls_in_and_terminates(g1):
     env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
     env.set_eval_mode(level=1.0, terrain_type="gap")
