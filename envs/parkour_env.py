@@ -256,6 +256,11 @@ class ParkourEnv(VecEnv):
         self.feet_sole_z = self._t_site_xpos[:, self._sole_site_index, 2].to(dev, f32)
         terrain_under = self._physical_heights(self.base_pos[:, None, :2])[:, 0]
         self.base_height = self.base_pos[:, 2] - terrain_under
+        # the base_height REWARD's surface: a pit reads as the floor level the robot is crossing at
+        # (above a gap the terrain under the pelvis is the pit floor 1.5-1.8 m down, and (h - h_target)^2
+        # would punish every step of a gap crossing by ~2.8 x the weight); fall/gap terminations keep
+        # `base_height` and `floor_z` as they are
+        self.base_height_over_floor = self.base_pos[:, 2] - torch.maximum(terrain_under, self.floor_z)
 
     def _physical_heights(self, points: torch.Tensor) -> torch.Tensor:
         """World surface heights at (N, K, 2): the static terrain plus each robot's late obstacle at once."""
@@ -401,7 +406,7 @@ class ParkourEnv(VecEnv):
         inputs = RewardInputs(
             base_lin_vel=self.base_lin_vel, base_lin_vel_world=self.base_lin_vel_world,
             base_ang_vel=self.base_ang_vel, projected_gravity=self.projected_gravity,
-            base_height=self.base_height, base_yaw=self.base_yaw,
+            base_height=self.base_height_over_floor, base_yaw=self.base_yaw,
             joint_pos=self.joint_pos, joint_vel=self.joint_vel, joint_acc=joint_acc, torques=self.torques,
             actions=self.actions, last_actions=self.last_actions, default_joint_pos=self.default_joint_pos,
             kp=self.kp, joint_pos_limits=self.joint_pos_limits, joint_vel_limits=self.joint_vel_limits,
@@ -537,7 +542,7 @@ class ParkourEnv(VecEnv):
         """Give failed robots finite state so rewards/observations stay finite until their reset."""
         for name in ("base_pos", "base_quat", "joint_pos", "base_lin_vel_world", "base_ang_vel", "joint_vel",
                      "base_lin_vel", "projected_gravity", "base_yaw", "torques", "contact_forces", "feet_pos",
-                     "knee_pos", "feet_sole_z", "base_height"):
+                     "knee_pos", "feet_sole_z", "base_height", "base_height_over_floor"):
             value = getattr(self, name)
             setattr(self, name, torch.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0))
 

@@ -123,9 +123,8 @@ def test_standing_feet_carry_the_robots_weight_upward(g1):
     assert float(env.contact_forces[0, ~env.foot_body_mask].abs().max()) == 0.0
 
 
-def test_robot_over_a_gap_falls_in_and_terminates(g1):
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
-    env.set_eval_mode(level=1.0, terrain_type="gap")
+def _over_first_gap(env):
+    """Put robot 0 (on a level-1 gap course) above the centre of its first pit; returns that point."""
     row, col = int(env.terrain_rows[0]), int(env.terrain_cols[0])
     # find the first pit on the course line from the height grid itself (cells far below the floor)
     y = (col + 0.5) * env.cfg.terrain.tile_width
@@ -134,8 +133,30 @@ def test_robot_over_a_gap_falls_in_and_terminates(g1):
     pit = xs[h < -1.0]
     first = pit[: int(torch.nonzero(torch.diff(pit) > 0.051)[0]) + 1] if (torch.diff(pit) > 0.051).any() else pit
     assert first[-1] - first[0] >= 0.55  # level 1 gaps are 0.6-0.8 m wide
-    centre = float(first.mean())
-    env.place_robots([0], torch.tensor([[centre, y]]), torch.tensor([0.0]))
+    centre = torch.tensor([[float(first.mean()), y]])
+    env.place_robots([0], centre, torch.tensor([0.0]))
+    return centre
+
+
+def test_base_height_reward_over_a_gap_reads_the_floor_not_the_pit(g1):
+    # right after being placed over a pit the pelvis is ~0.8 m above the floor (z = 0) and 2.3-2.6 m
+    # above the pit floor; the base_height term must see the former: weight -10 (G1) * dt 0.02 *
+    # (z - 0 - 0.728)^2 is a few 1e-5, where the pit floor would give about -0.5
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
+    env.set_eval_mode(level=1.0, terrain_type="gap")
+    _over_first_gap(env)
+    _, _, dones, _ = env.step(zeros(env))
+    assert not dones[0]
+    z = float(env.base_pos[0, 2])
+    assert 0.7 < z < 0.85
+    assert float(env.episode_sums["base_height"][0]) == pytest.approx(-10.0 * 0.02 * (z - 0.728) ** 2, abs=1e-6)
+    assert float(env.base_height[0]) > 2.0  # the terminations still see the pit under the base
+
+
+def test_robot_over_a_gap_falls_in_and_terminates(g1):
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
+    env.set_eval_mode(level=1.0, terrain_type="gap")
+    _over_first_gap(env)
     for step in range(60):
         _, _, dones, extras = env.step(zeros(env))
         if dones[0]:

@@ -21,7 +21,7 @@ class RewardInputs:
     base_lin_vel_world: torch.Tensor  # (N, 3) m/s, base linear velocity in the world frame
     base_ang_vel: torch.Tensor  # (N, 3) rad/s, base angular velocity in the base frame
     projected_gravity: torch.Tensor  # (N, 3) unit gravity direction in the base frame ((0, 0, -1) upright)
-    base_height: torch.Tensor  # (N,) m, pelvis height above the terrain directly under it
+    base_height: torch.Tensor  # (N,) m, pelvis height above the terrain under it (a pit reads as the floor)
     base_yaw: torch.Tensor  # (N,) rad, base heading in the world frame (defines the lateral axis)
     joint_pos: torch.Tensor  # (N, A) rad
     joint_vel: torch.Tensor  # (N, A) rad/s

@@ -142,7 +142,8 @@ def torque_limits(s: RewardInputs) -> torch.Tensor:
 
 @reward("base_height")
 def base_height(s: RewardInputs) -> torch.Tensor:
-    """(h - h_target)^2, h = pelvis height above the terrain under it."""
+    """(h - h_target)^2, h = pelvis height above the terrain under it; over a gap the env reads the
+    floor level there, not the pit floor (the robot crosses at floor level)."""
     return torch.square(s.base_height - s.base_height_target)
 
 
