@@ -17,8 +17,10 @@ import torch
 class TerminationCfg:
     """Termination thresholds (values: cfg/env/base.yaml)."""
 
-    # fall: base (pelvis) closer than this to the terrain directly under it, m. G1 stands at ~0.73 m
-    # and H1 at ~1.0 m; a humanoid on its knees or back is below 0.3 m.
+    # fall: base (pelvis) closer than this to the course's floor level, m. G1 stands at ~0.73 m and H1
+    # at ~1.0 m; a humanoid on its knees or back is below 0.3 m. Measured against the floor, not the
+    # terrain under the base: over a 0.4 m hurdle (the top level) a standing G1 pelvis is only ~0.35 m
+    # above the bar, so any crouch while stepping over would count as a fall.
     min_base_height: float = 0.3
     max_roll: float = 1.0  # rad (~57 deg): beyond this a humanoid does not recover
     max_pitch: float = 1.0  # rad
@@ -55,8 +57,10 @@ def failure(name: str):
 
 @failure("fall")
 def fall(s: TerminationInputs, cfg: TerminationCfg) -> torch.Tensor:
-    """Base below `min_base_height` above the terrain under it."""
-    return s.base_height < cfg.min_base_height
+    """Base below `min_base_height` above the floor level; over a pit the `gap` termination decides."""
+    z = s.base_pos[:, 2]
+    over_pit = z - s.base_height < s.floor_z - cfg.gap_fall_depth  # the terrain under the base is a pit floor
+    return (z - s.floor_z < cfg.min_base_height) & ~over_pit
 
 
 @failure("roll")

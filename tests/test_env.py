@@ -453,15 +453,19 @@ def test_termination_functions_by_hand():
     assert roll.tolist() == pytest.approx([0.5, 0.0], abs=1e-5)
     assert pitch.tolist() == pytest.approx([0.0, 1.2], abs=1e-5)
     cfg = TerminationCfg(min_base_height=0.3, max_roll=1.0, max_pitch=1.0, gap_fall_depth=0.3)
+    # robots: standing; pitched over; collapsed on the floor; dropped 0.35 m below the floor into a 1.65 m pit;
+    # crouching (pelvis 0.65 m) over a 0.4 m hurdle, 0.25 m above the bar but 0.65 m above the floor;
+    # falling into a pit, still 0.1 m above the floor level (the gap termination has not fired yet)
     s = TerminationInputs(
-        base_pos=torch.tensor([[0.0, 0.0, 0.75], [0.0, 0.0, 0.75], [0.0, 0.0, 0.25], [0.0, 0.0, -0.35]]),
-        base_height=torch.tensor([0.75, 0.75, 0.25, 1.3]),  # the last one hangs over a 1.65 m pit
-        roll=torch.zeros(4), pitch=torch.tensor([0.0, 1.2, 0.0, 0.0]), floor_z=torch.zeros(4))
+        base_pos=torch.tensor([[0.0, 0.0, 0.75], [0.0, 0.0, 0.75], [0.0, 0.0, 0.25], [0.0, 0.0, -0.35],
+                               [0.0, 0.0, 0.65], [0.0, 0.0, 0.1]]),
+        base_height=torch.tensor([0.75, 0.75, 0.25, 1.3, 0.25, 1.75]),
+        roll=torch.zeros(6), pitch=torch.tensor([0.0, 1.2, 0.0, 0.0, 0.0, 0.0]), floor_z=torch.zeros(6))
     any_failure, parts = compute_failures(s, cfg)
-    assert any_failure.tolist() == [False, True, True, True]
-    assert parts["pitch"].tolist() == [False, True, False, False]
-    assert parts["fall"].tolist() == [False, False, True, False]
-    assert parts["gap"].tolist() == [False, False, False, True]
+    assert any_failure.tolist() == [False, True, True, True, False, False]
+    assert parts["pitch"].tolist() == [False, True, False, False, False, False]
+    assert parts["fall"].tolist() == [False, False, True, False, False, False]
+    assert parts["gap"].tolist() == [False, False, False, True, False, False]
 
 
 def test_obstacle_size_follows_each_drop(g1):

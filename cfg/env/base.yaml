@@ -54,7 +54,7 @@ observations:
     gravity: 0.05
 
 termination:
-  min_base_height: 0.3      # m above the terrain under the pelvis (standing: G1 0.73, H1 ~1.0)
+  min_base_height: 0.3      # m above the course floor level, not the terrain under the pelvis (a 0.4 m hurdle would make a crouch a fall); standing: G1 0.73, H1 ~1.0
   max_roll: 1.0             # rad (~57 deg)
   max_pitch: 1.0            # rad
   gap_fall_depth: 0.3       # m below the floor: the robot dropped into a pit (pits are 1.5-1.8 m deep)
