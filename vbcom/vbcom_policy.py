@@ -128,7 +128,12 @@ def checkpoint_period(loaded) -> int:
 
 
 def joint_velocity_layout(loaded) -> tuple[tuple[int, int], float]:
-    """(slice of qd in the proprio frame, its observation scale) from the checkpoint's observation config."""
-    scale = float(cfg_get(cfg_get(loaded.cfg, OBS_KEY), "scales.dof_vel"))
-    a = int(loaded.obs_dims.num_actions)
-    return (3 + a, 3 + 2 * a), scale  # frame [c (3), q - q0 (A), qd (A), ...] (envs.observations.FrameLayout)
+    """(slice of qd in the proprio frame, its observation scale), read from the env's own frame layout
+    built with the checkpoint's observation config, so the guard follows any change of the frame."""
+    from envs.observations import FrameLayout, ObservationsCfg
+    from robots.configclass import from_dict
+
+    obs_cfg = from_dict(ObservationsCfg, cfg_get(loaded.cfg, OBS_KEY), f"{OBS_KEY} of the checkpoint")
+    layout = FrameLayout(int(loaded.obs_dims.num_actions), obs_cfg, "cpu")
+    qd = layout.slices["dof_vel"]
+    return (qd.start, qd.stop), float(layout.scale[qd.start])
