@@ -143,8 +143,9 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
             obs, alive = env.get_observations(), torch.ones(env.num_envs, dtype=torch.bool)
             for _ in range(env.max_episode_length):
                 obs, _, dones, _ = env.step(method.act(obs))
-                speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
+                # a robot done on this step was already reset: its joint state is the next episode's
                 alive &= ~dones.bool()
+                speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
                 if not alive.any():
                     break
     s = np.concatenate(speeds)
