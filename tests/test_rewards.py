@@ -327,11 +327,11 @@ def test_bad_weight_or_dt_is_an_error(weights, dt):
 
 def test_robot_config_weights_are_valid_names():
     files = sorted(Path(__file__).resolve().parents[1].glob("cfg/robot/*.yaml"))
-    if not files:
-        pytest.skip("no cfg/robot/*.yaml yet")
+    assert {p.stem for p in files} >= {"g1", "h1"}
     for path in files:
-        weights = load_yaml(path).get("reward_weights", {})
+        weights = load_yaml(path)["reward_weights"]
         RewardComputer(weights, dt=0.02)  # raises naming any unknown term
+        assert set(weights) == set(REWARDS), path  # every term of the paper's table has a weight
 
 
 # ---------------------------------------------------------------- inputs, params, air time
