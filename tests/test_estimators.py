@@ -25,15 +25,18 @@ def _runner_with_rollout(policy_type="vision", precision="float32", seed=0, esti
     train.estimators.return_learning_rate = estimator_lr
     resolved = learning_dict(train, PolicyCfg(type=policy_type, **SMALL), robot="fake", num_envs=32)
     runner = VBComRunner(env, resolved, log_dir=None)
-    alg = runner.alg
+    _collect(runner.alg, env, train.num_steps_per_env)
+    return runner
+
+
+def _collect(alg, env, steps: int) -> None:
+    """One rollout of `steps` steps into the algorithm's storage, then its returns (the runner's loop)."""
     obs = env.get_observations()
     with torch.inference_mode():
-        for _ in range(train.num_steps_per_env):
-            actions = alg.act(obs)
-            obs, rew, dones, extras = env.step(actions)
+        for _ in range(steps):
+            obs, rew, dones, extras = env.step(alg.act(obs))
             alg.process_env_step(obs, rew, dones, extras)
         alg.compute_returns(obs)
-    return runner
 
 
 def _params(module):
@@ -193,12 +196,7 @@ def test_update_moves_every_normaliser_by_the_rollout():
     train = TrainCfg(num_steps_per_env=4)
     policy = PolicyCfg(obs_normalization=True, **SMALL)
     alg = VBComRunner(env, learning_dict(train, policy, robot="fake", num_envs=16), log_dir=None).alg
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(4):
-            obs, rew, dones, extras = env.step(alg.act(obs))
-            alg.process_env_step(obs, rew, dones, extras)
-        alg.compute_returns(obs)
+    _collect(alg, env, 4)
     history = alg.storage.observations["proprio_history"].flatten(0, 1).clone()
     alg.update()
     core = alg.actor.core
@@ -237,12 +235,7 @@ def test_update_runs_on_update_threads_and_restores_the_collection_setting(resto
     estimators = alg.update_estimators
     alg.update_estimators = lambda: (during.append(torch.get_num_threads()), estimators())[1]
     torch.set_num_threads(1)  # what the env sets for collection
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(4):
-            obs, rew, dones, extras = env.step(alg.act(obs))
-            alg.process_env_step(obs, rew, dones, extras)
-        alg.compute_returns(obs)
+    _collect(alg, env, 4)
     alg.update()
     assert during == [3]
     assert torch.get_num_threads() == 1
