@@ -1,7 +1,8 @@
 """`ParkourEnv`: the batched humanoid parkour environment (rsl-rl-lib 5.x `VecEnv`, legged_gym attributes).
 
-One MjModel holds the robot, the whole terrain and one `dynamic_obstacle` mocap box; the backend keeps
-one MjData per robot. Per policy step: clip actions, PD targets = default + action_scale * action into
+One MjModel holds the robot, the terrain's collision boxes (by default a pool each simulation places on
+its own course at reset, envs/terrain/course_boxes.py) and one `dynamic_obstacle` mocap box; the backend
+keeps one MjData per robot. Per policy step: clip actions, PD targets = default + action_scale * action into
 ctrl, `decimation` physics substeps, read the state as torch tensors, update the goal commands,
 compute rewards and terminations, log, reset the robots that are done, build the observations.
 
@@ -44,6 +45,7 @@ from envs.scene import build_scene
 from envs.sensors.heightmap import HeightScanner, yaw_from_quat
 from envs.terminations import TerminationInputs, compute_failures, roll_pitch_from_quat, time_out
 from envs.terrain import Terrain, initial_tiles, update_rows
+from envs.terrain.course_boxes import terrain_physics
 from robots.robot_cfg import RobotCfg
 
 
@@ -97,9 +99,11 @@ class ParkourEnv(VecEnv):
 
         # --- world: terrain, scene, backend
         self.terrain = Terrain(cfg.terrain)
-        self.scene = build_scene(robot, self.terrain, cfg.sim)
+        self.terrain_physics = terrain_physics(self.terrain, cfg.terrain.collision, cfg.terrain.course_margin)
+        self.scene = build_scene(robot, self.terrain_physics, cfg.sim)
         self.model = self.scene.model
         self.backend = make_backend(cfg.sim.backend, self.model, self.num_envs, cfg.sim.num_threads)
+        self.terrain_physics.bind(self.backend)
         self._resolve_model_ids()
         self._bind_state_views()
         self.domain_rand = DomainRandomizer(cfg.domain_rand, self.backend, robot.base_body, self.dt, seed=self.seed + 2)
@@ -498,6 +502,7 @@ class ParkourEnv(VecEnv):
         qpos, qvel = self._initial_state(spawn.cpu().numpy().astype(np.float64), goals[:, 0].cpu().numpy())
         ids_np = ids.cpu().numpy()
         self.domain_rand.on_reset(ids_np)
+        self.terrain_physics.place(ids_np, rows.cpu().numpy(), cols.cpu().numpy())  # before the reset's forward
         self.backend.reset(ids_np, qpos, qvel)
         self._ctrl[ids_np] = self._default_np
         self.floor_z[ids] = spawn[:, 2]

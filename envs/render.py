@@ -71,7 +71,8 @@ class RobotRenderer:
         self.backend, self.sim, self.body = backend, int(sim), int(body)
         self.width, self.height = int(width), int(height)
         self._gl = _make_gl_context(self.width, self.height)
-        self._model = model
+        # the simulation's own model: its per-simulation fields (its course's terrain boxes, obstacle size)
+        self._model = backend.get_model(self.sim)
         self._data = mujoco.MjData(model)
         self._scene = mujoco.MjvScene(model, maxgeom=max(10000, 2 * model.ngeom))
         self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
@@ -88,6 +89,7 @@ class RobotRenderer:
 
     def frame(self) -> np.ndarray:
         """(H, W, 3) uint8 RGB of the simulation's current state (a new array each call)."""
+        self.backend.get_model(self.sim, self._model)  # a reset may have moved its course's boxes
         self.backend.get_data(self.sim, self._data)
         self.camera.lookat[:] = self._data.xpos[self.body]
         self._gl.make_current()

@@ -8,6 +8,7 @@ drawn uniformly.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -101,6 +102,11 @@ class TerrainCfg:
     move_down_completion: float = 0.25  # below this fraction (fewer than 2 of 8) the robot moves down
     max_init_level: int = 4  # initial rows are drawn uniformly from [0, max_init_level]
     seed: int = 0  # terrain seed: the same seed and configuration give the identical terrain
+    # course: each simulation collides only with the boxes of its own tile (+ course_margin), placed at
+    # reset (physics cost independent of the terrain's size, envs/terrain/course_boxes.py); global:
+    # every box of the terrain in every simulation (the old scene, kept for comparison)
+    collision: Literal["course", "global"] = "course"
+    course_margin: float = 1.0  # m around a robot's tile whose boxes its simulation holds (collision: course)
 
     def __post_init__(self):
         check_proportions(self.terrain_proportions)
@@ -110,6 +116,10 @@ class TerrainCfg:
             raise ValueError(f"num_goals must be >= 1, got {self.num_goals}")
         if not 0.0 < self.resolution <= 0.05:
             raise ValueError(f"resolution must be in (0, 0.05] m to resolve a 0.1 m hurdle, got {self.resolution}")
+        if self.collision not in ("course", "global"):
+            raise ValueError(f"collision must be one of ['course', 'global'], got {self.collision!r}")
+        if self.course_margin < 0.0:
+            raise ValueError(f"course_margin must be >= 0 m, got {self.course_margin}")
         if self.border < 0.0:
             raise ValueError(f"border must be >= 0, got {self.border}")
         if not 0.0 <= self.move_down_completion <= self.move_up_completion <= 1.0:

@@ -1,0 +1,152 @@
+"""Terrain physics whose cost does not grow with the terrain: each simulation holds only its own course.
+
+A robot only ever touches the tile it is on (and a margin into its neighbours). With `collision:
+course` the scene gets a pool of `size` box bodies (one box geom each, welded to the world) instead of
+the ~760 static boxes of the whole terrain, and every simulation places its pool onto its own tile at
+reset through per-simulation model fields: `body_pos`, `geom_size`, `geom_aabb`, `geom_rbound`,
+`geom_rgba` and the body's one-leaf `bvh_aabb` (the broadphase reads the BVH, in the body's inertial
+frame, which is therefore pinned to the body origin). The pool boxes are exactly the terrain's boxes
+whose footprint overlaps the tile grown by `margin` (same centre, half sizes, friction, collision
+classes), so a robot on its course meets the same surfaces as in the global scene; unused slots are
+parked far below the ground. Beyond the margin a simulation has no ground (a robot that wanders that
+far falls and its episode ends); the height grid used for sensing stays global.
+
+Rendering draws a simulation's own pool (envs/render.py reads the simulation's model), so a frame
+shows the robot's course and its margin, not the other courses. Every terrain box costs collision
+time in every physics step, visual-only copies included (measured: 758 contype-0 copies made the step
+slower than the global scene), so there are none. `collision: global` keeps the old scene, for
+comparison (bench/env_throughput.py --terrain-collision).
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from envs.terrain.layout import BOX_STYLE
+
+POOL_BODY_PREFIX = "course_box"
+PARK_Z = -50.0  # m: where unused slots wait, far below every floor and pit
+_PARK_HALF = 0.01  # m: half size of a parked slot
+
+
+def boxes_near_tiles(boxes: np.ndarray, tile_length: float, tile_width: float, rows: int, cols: int,
+                     margin: float) -> list[list[np.ndarray]]:
+    """[row][col] -> indices of the boxes whose xy footprint overlaps the tile grown by `margin` m."""
+    lo_xy = boxes[:, 0:2] - boxes[:, 3:5]
+    hi_xy = boxes[:, 0:2] + boxes[:, 3:5]
+    out = []
+    for r in range(rows):
+        row = []
+        for c in range(cols):
+            t_lo = np.array([r * tile_length - margin, c * tile_width - margin])
+            t_hi = np.array([(r + 1) * tile_length + margin, (c + 1) * tile_width + margin])
+            overlap = (lo_xy < t_hi).all(axis=1) & (hi_xy > t_lo).all(axis=1)
+            row.append(np.flatnonzero(overlap))
+        out.append(row)
+    return out
+
+
+class GlobalTerrainPhysics:
+    """Every terrain box collides in every simulation (the scene before the per-course pool)."""
+
+    mode = "global"
+
+    def __init__(self, terrain):
+        self.terrain = terrain
+
+    def add_to_spec(self, spec: mujoco.MjSpec) -> None:
+        self.terrain.add_to_spec(spec)
+
+    def bind(self, backend) -> None:
+        pass
+
+    def place(self, ids: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
+        pass
+
+
+class CourseTerrainPhysics:
+    """A pool of `size` boxes per simulation, placed on the simulation's tile (see the module doc)."""
+
+    mode = "course"
+
+    def __init__(self, terrain, margin: float):
+        cfg = terrain.cfg
+        self.terrain = terrain
+        self.margin = float(margin)
+        near = boxes_near_tiles(terrain.boxes, cfg.tile_length, cfg.tile_width, cfg.num_rows, cfg.num_cols, margin)
+        self.size = max(len(i) for row in near for i in row)
+        rows, cols, k = cfg.num_rows, cfg.num_cols, self.size
+        # (rows, cols, K, 3) centre and half size of each slot per tile; unused slots parked
+        self.pos = np.zeros((rows, cols, k, 3))
+        self.pos[..., 2] = PARK_Z
+        self.half = np.full((rows, cols, k, 3), _PARK_HALF)
+        self.rgba = np.tile(np.array(BOX_STYLE["floor"][0]), (rows, cols, k, 1))
+        for r in range(rows):
+            for c in range(cols):
+                idx = near[r][c]
+                self.pos[r, c, :len(idx)] = terrain.boxes[idx, 0:3]
+                self.half[r, c, :len(idx)] = terrain.boxes[idx, 3:6]
+                self.rgba[r, c, :len(idx)] = [BOX_STYLE[str(kind)][0] for kind in terrain.box_kinds[idx]]
+        self.backend = None
+
+    def add_to_spec(self, spec: mujoco.MjSpec) -> None:
+        """The pool's `size` parked box bodies (the terrain's own boxes are not added)."""
+        for k in range(self.size):
+            # an explicit inertial frame at the body origin: the BVH (bvh_aabb) is stored in the inertial
+            # frame, which a massless body would otherwise get at an arbitrary offset
+            body = spec.worldbody.add_body(name=f"{POOL_BODY_PREFIX}_{k}", pos=[0.0, 0.0, PARK_Z], ipos=[0.0, 0.0, 0.0],
+                                           mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
+            body.add_geom(name=f"{POOL_BODY_PREFIX}_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_PARK_HALF] * 3,
+                          contype=1, conaffinity=2, friction=self.terrain.cfg.friction, group=0,
+                          rgba=BOX_STYLE["floor"][0])
+
+    def bind(self, backend) -> None:
+        """Resolve the pool's body, geom and BVH-node ids in the backend's model."""
+        m = backend.model
+        self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{POOL_BODY_PREFIX}_{k}")
+                                  for k in range(self.size)])
+        if (self.body_ids < 0).any():
+            raise ValueError("the model has no course-box pool: build the scene with this CourseTerrainPhysics")
+        self.geom_ids = m.body_geomadr[self.body_ids]
+        if not (m.body_bvhnum[self.body_ids] == 1).all():
+            raise ValueError("every course-box body must hold exactly one BVH leaf (its one box)")
+        self.bvh_ids = m.body_bvhadr[self.body_ids]
+        self.backend = backend
+        self.tile = np.full((backend.num_envs, 2), -1)  # the tile each simulation's pool is on
+
+    def place(self, ids: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Put the pools of simulations `ids` onto tiles (rows, cols); sims already there are skipped."""
+        ids, rows, cols = np.asarray(ids), np.asarray(rows), np.asarray(cols)
+        moved = (self.tile[ids, 0] != rows) | (self.tile[ids, 1] != cols)
+        if not moved.any():
+            return
+        ids, rows, cols = ids[moved], rows[moved], cols[moved]
+        pos, half = self.pos[rows, cols], self.half[rows, cols]  # (n, K, 3)
+        self._write("body_pos", ids, self.body_ids, lambda v: v.__setitem__(Ellipsis, pos))
+        self._write("geom_size", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, half))
+        self._write("geom_rgba", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, self.rgba[rows, cols]))
+        self._write("geom_rbound", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, np.linalg.norm(half, axis=2)))
+
+        def aabb(v):  # centre offset 0 in the body frame, then the half sizes
+            v[..., 0:3] = 0.0
+            v[..., 3:6] = half
+
+        self._write("geom_aabb", ids, self.geom_ids, aabb)
+        self._write("bvh_aabb", ids, self.bvh_ids, aabb)
+        self.tile[ids, 0], self.tile[ids, 1] = rows, cols
+
+    def _write(self, name: str, ids: np.ndarray, cols: np.ndarray, fill) -> None:
+        values = np.array(self.backend.model_field(name)[ids])
+        part = values[:, cols]
+        fill(part)
+        values[:, cols] = part
+        self.backend.set_model_field(name, values, ids)
+
+
+def terrain_physics(terrain, mode: str, margin: float):
+    """The terrain's collision geometry for the scene: 'course' (per-simulation pool) or 'global'."""
+    if mode == "course":
+        return CourseTerrainPhysics(terrain, margin)
+    if mode == "global":
+        return GlobalTerrainPhysics(terrain)
+    raise ValueError(f"terrain.collision must be one of ['course', 'global'], got {mode!r}")
