@@ -1,7 +1,7 @@
 """Env throughput against raw physics on the same compiled model, side by side in one run.
 
   python bench/env_throughput.py --robot g1 --num-envs 512 --threads 2 [--steps K] [--env-only]
-      [--repeats R] [--compare-backends] [--profile] [--sections]
+      [--repeats R] [--compare-backends] [--profile] [--sections] [--terrain-compare]
 
 (a) raw physics: a `mujoco.batch.Batch` of the env's own model (robot + terrain + obstacle), the same
     number of sims and threads, `step(nstep=decimation)` only, replaying each env step right after it
@@ -15,7 +15,9 @@ thread and at --threads. The last line is exactly `ratio=<env/raw>` (3 decimals)
 mj_step, and mujoco.rollout); `--profile` prints where the env step's time goes (cProfile);
 `--sections` splits the env step into its parts (physics, state read, heightmaps, perception,
 observations, rewards, commands, resets): wall and main-thread CPU ms per step, the CPU figure being
-the robust one on a shared machine.
+the robust one on a shared machine. `--terrain-compare` instead times the same robot, sims and threads on
+the parkour terrain with per-course collision (the default), with the whole terrain colliding in every
+simulation (before), and on a single flat floor, side by side.
 """
 from __future__ import annotations
 
@@ -39,8 +41,9 @@ REFERENCE_H1 = REPO_ROOT.parent / "shared" / "reference" / "unitree" / "h1" / "s
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
-def build_env(robot_name: str, num_envs: int, threads: int, seed: int = 0):
-    """The ParkourEnv from cfg/env/base.yaml with `threads` physics threads, or (None, reason)."""
+def build_env(robot_name: str, num_envs: int, threads: int, seed: int = 0, terrain: dict | None = None):
+    """The ParkourEnv from cfg/env/base.yaml with `threads` physics threads (and `terrain` overrides), or
+    (None, reason)."""
     try:
         import torch  # noqa: F401
         import robots
@@ -48,7 +51,7 @@ def build_env(robot_name: str, num_envs: int, threads: int, seed: int = 0):
         from envs.parkour_env import ParkourEnv
     except ImportError as err:
         return None, f"ParkourEnv not importable ({err})"
-    cfg = load_env_cfg(overrides={"sim": {"num_threads": threads}})
+    cfg = load_env_cfg(overrides={"sim": {"num_threads": threads}, **({"terrain": terrain} if terrain else {})})
     env = ParkourEnv(cfg, robots.load(robot_name), num_envs, "cpu", seed)
     env.reset()
     return env, ""
@@ -229,6 +232,36 @@ def measure(robot: str, num_envs: int, thread_counts: list[int], steps: int, rep
     return results, envs
 
 
+# --terrain-compare: the same robot, sims and threads on three terrains
+TERRAINS = {
+    "parkour, collision: course (default)": {"collision": "course"},
+    "parkour, collision: global (before)": {"collision": "global"},
+    "single flat floor": {"collision": "global", "num_rows": 1, "num_cols": 1, "border": 0.0, "max_init_level": 0,
+                          "terrain_proportions": {"flat": 1.0}},
+}
+
+
+def terrain_compare(robot: str, num_envs: int, threads: int, steps: int, repeats: int) -> dict[str, tuple]:
+    """{terrain: (physics env-steps/s, env steps/s, ngeom)}: `backend.step` alone and the full env step, each
+    env in turn within every repeat (interleaved), medians."""
+    envs = {}
+    for name, overrides in TERRAINS.items():
+        env, why = build_env(robot, num_envs, threads, terrain=overrides)
+        if env is None:
+            raise SystemExit(f"cannot build the env: {why}")
+        envs[name] = env
+        run_env(env, 2)  # warm-up; robots settle on their courses
+    rates = {name: ([], []) for name in envs}
+    for _ in range(repeats):
+        for name, env in envs.items():
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                env.backend.step(env.decimation)
+            rates[name][0].append(num_envs * steps / (time.perf_counter() - t0))
+            rates[name][1].append(run_env(env, steps))
+    return {name: (statistics.median(p), statistics.median(e), envs[name].model.ngeom) for name, (p, e) in rates.items()}
+
+
 def reference_h1_rate(num_envs: int, threads: int, calls: int, nstep: int = 4) -> float | None:
     """Physics steps/s of Unitree's own H1 scene (motors at zero torque), a machine sanity figure."""
     if not REFERENCE_H1.is_file():
@@ -308,6 +341,15 @@ def compare_backends(model: mujoco.MjModel, state: np.ndarray, threads: int, cal
     return {name: n * calls / statistics.median(t) for name, t in times.items()}
 
 
+def _cpu_model() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").is_file() else []:
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    import platform
+
+    return platform.processor() or "unknown CPU"
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robot", default="g1")
@@ -319,9 +361,20 @@ def main(argv=None) -> None:
     p.add_argument("--compare-backends", action="store_true")
     p.add_argument("--profile", action="store_true", help="cProfile of the env step at --threads")
     p.add_argument("--sections", action="store_true", help="wall and CPU ms of each part of the env step")
+    p.add_argument("--terrain-compare", action="store_true",
+                   help="only: physics and env steps/s on parkour (course vs global collision) and a flat floor")
     args = p.parse_args(argv)
     if args.num_envs < 1 or args.threads < 1 or args.steps < 1 or args.repeats < 1:
         p.error("--num-envs, --threads, --steps and --repeats must be >= 1")
+    if args.terrain_compare:
+        print(f"{_cpu_model()}; robot {args.robot}, {args.num_envs} sims, {args.threads} physics threads, "
+              f"{args.steps} steps x {args.repeats} repeats, interleaved (medians)")
+        res = terrain_compare(args.robot, args.num_envs, args.threads, args.steps, args.repeats)
+        flat_phys, flat_env, _ = res["single flat floor"]
+        print(f"{'terrain':>38} | {'ngeom':>5} | {'physics env-steps/s':>19} | {'vs flat':>7} | {'env steps/s':>11} | {'vs flat':>7}")
+        for name, (phys, rate, ngeom) in res.items():
+            print(f"{name:>38} | {ngeom:>5} | {phys:19.0f} | {phys / flat_phys:7.2f} | {rate:11.0f} | {rate / flat_env:7.2f}")
+        return
 
     thread_counts = sorted({1, args.threads})
     results, envs = measure(args.robot, args.num_envs, thread_counts, args.steps, args.repeats, args.env_only)
