@@ -79,6 +79,9 @@ def main(argv: list[str] | None = None) -> Path:
     torch.manual_seed(seed)
     env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
     runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device)
+    if info.is_main:
+        print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on {runner.alg.update_threads} "
+              f"torch thread(s), physics on {exp.env.sim.num_threads} thread(s)", flush=True)
     if args.resume:
         runner.load(args.resume)
         print(f"resumed from {args.resume} at iteration {runner.current_learning_iteration}", flush=True)

@@ -1,15 +1,17 @@
-"""Training throughput: samples/s of a full PPO iteration (collection + update), float32 vs bf16 side by side.
+"""Training throughput: samples/s of a full PPO iteration (collection + update), configurations side by side.
 
   python bench/train_throughput.py [--robot g1] [--policy vision] [--terrain parkour] [--num-envs 1024]
-      [--steps 24] [--threads 2] [--update-threads 0] [--iterations 3] [--warmup 1]
-      [--precisions float32 bf16] [--set train.estimators.num_learning_epochs=2 ...]
+      [--steps 24] [--threads 2] [--iterations 3] [--warmup 1]
+      [--configs default before before-f32-1t before-bf16-1t] [--set train.estimators.num_learning_epochs=2 ...]
 
-One env (cfg/env/base.yaml, the paper's networks from cfg/policy/<p>.yaml), one runner per precision,
-the same calls as OnPolicyRunner.learn (act / env.step / process_env_step for `--steps` steps,
-compute_returns, update), timed separately: collection, learning (and the estimators' share of it), total.
-Collection runs on the env's torch threads (env.torch_threads, 1), the update on train.update_threads. Env-only samples/s (random
-actions, no policy) is measured in the same run for the SPEC target "a full iteration at least half
-the env-only samples/s". Medians over `--iterations` after `--warmup`. Not a test: prints figures.
+One env and one runner per configuration (CONFIGS: today's defaults, the defaults before issue 10 --
+whole terrain colliding in every simulation, bf16, update on every core -- and its explicit 1-thread
+variants), the same calls as OnPolicyRunner.learn (act / env.step / process_env_step for `--steps` steps,
+compute_returns, update), timed separately: collection, learning (and the estimators' share of it),
+total; the configurations take turns within every iteration, so a busy machine slows all of them alike.
+Collection runs on the env's torch threads (env.torch_threads, 1), the update on train.update_threads.
+Env-only samples/s (random actions, no policy) of each configuration's env is measured after them.
+Medians over `--iterations` after `--warmup`. Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -28,12 +30,20 @@ from vbcom.config import compose, experiment_from_dict  # noqa: E402
 from vbcom.runner import VBComRunner  # noqa: E402
 
 
-def build(args, precision: str, env=None):
+# --configs: named settings measured side by side (each its own env: the terrain collision differs)
+CONFIGS = {
+    "default": [],  # today's defaults: per-course terrain collision, precision auto, 1 update thread
+    "before": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=0"],  # defaults before issue 10
+    "before-f32-1t": ["env.terrain.collision=global", "train.precision=float32", "train.update_threads=1"],
+    "before-bf16-1t": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=1"],
+}
+
+
+def build(args, config: str, env=None):
     from envs.parkour_env import ParkourEnv
 
-    overrides = [f"train.num_steps_per_env={args.steps}", f"train.precision={precision}",
-                 f"env.sim.num_threads={args.threads}", f"train.update_threads={args.update_threads}",
-                 *args.overrides]
+    overrides = [f"train.num_steps_per_env={args.steps}", f"env.sim.num_threads={args.threads}",
+                 *CONFIGS[config], *args.overrides]
     resolved = compose(args.robot, args.policy, args.terrain, run={"num_envs": args.num_envs}, overrides=overrides)
     exp = experiment_from_dict(resolved)
     if env is None:
@@ -79,6 +89,16 @@ def env_only(env, steps: int) -> float:
     return env.num_envs * steps / (time.perf_counter() - t0)
 
 
+def _cpu_model() -> str:
+    import platform
+
+    info = Path("/proc/cpuinfo")
+    for line in info.read_text().splitlines() if info.is_file() else []:
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown CPU"
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robot", default="g1")
@@ -87,42 +107,43 @@ def main(argv=None) -> None:
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--steps", type=int, default=24)
     p.add_argument("--threads", type=int, default=2, help="physics threads")
-    p.add_argument("--update-threads", type=int, default=0, help="torch threads of the update (0: all cores)")
     p.add_argument("--iterations", type=int, default=3)
     p.add_argument("--warmup", type=int, default=1)
-    p.add_argument("--precisions", nargs="+", default=["float32", "bf16"], choices=["float32", "bf16"])
+    p.add_argument("--configs", nargs="+", default=["default", "before", "before-f32-1t", "before-bf16-1t"],
+                   choices=list(CONFIGS))
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
 
-    env, runner = None, None
-    results = {}
-    for precision in args.precisions:
-        env, runner = build(args, precision, env)
+    runners, results, envs = {}, {}, {}
+    for config in args.configs:
+        env, runner = build(args, config)
         runner.alg.train_mode()
-        estimator_times = time_estimators(runner.alg)
-        obs = env.get_observations()
-        collect, learn = [], []
-        for i in range(args.warmup + args.iterations):
-            obs, c, l = one_iteration(runner, obs)
+        runners[config] = (env, runner, time_estimators(runner.alg), [env.get_observations()], [], [])
+    for i in range(args.warmup + args.iterations):  # interleaved: every configuration in every iteration
+        for config, (env, runner, _, obs, collect, learn) in runners.items():
+            obs[0], c, l = one_iteration(runner, obs[0])
             if i >= args.warmup:
                 collect.append(c)
                 learn.append(l)
-        results[precision] = (statistics.median(collect), statistics.median(learn),
-                              statistics.median(estimator_times[args.warmup:]))
-    env_sps = env_only(env, args.steps)
+    for config, (env, runner, est, _, collect, learn) in runners.items():
+        results[config] = (statistics.median(collect), statistics.median(learn), statistics.median(est[args.warmup:]),
+                           runner.precision[0], runner.alg.update_threads, env.cfg.terrain.collision)
+        envs[config] = env_only(env, args.steps)
 
     samples = args.num_envs * args.steps
-    print(f"{args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = {samples} "
-          f"samples/iteration, {args.threads} physics threads, update on {runner.alg.update_threads} torch threads, "
-          f"median of {args.iterations}" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
-    print(f"env only (random actions): {env_sps:,.0f} samples/s")
-    print(f"{'precision':>10} {'collect s':>10} {'learn s':>9} {'(estim. s)':>10} {'total s':>8} {'samples/s':>10} "
-          f"{'learn %':>8} {'vs env':>7}")
-    for precision, (c, l, e) in results.items():
+    print(f"{_cpu_model()}; {args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = "
+          f"{samples} samples/iteration, {args.threads} physics threads, median of {args.iterations}, configurations "
+          f"interleaved" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
+    print(f"{'config':>15} {'collision':>9} {'precision':>9} {'upd thr':>7} {'env-only/s':>10} {'collect s':>9} "
+          f"{'learn s':>8} {'(estim.)':>8} {'samples/s':>9} {'vs env':>6} {'vs before':>9}")
+    base = results.get("before")
+    for config, (c, l, e, prec, thr, coll) in results.items():
         sps = samples / (c + l)
-        print(f"{precision:>10} {c:>10.2f} {l:>9.2f} {e:>10.2f} {c + l:>8.2f} {sps:>10,.0f} {100 * l / (c + l):>7.0f}% "
-              f"{sps / env_sps:>7.2f}")
-    env.close()
+        rel = f"{sps / (samples / (base[0] + base[1])):9.2f}" if base else f"{'-':>9}"
+        print(f"{config:>15} {coll:>9} {prec:>9} {thr:>7} {envs[config]:>10,.0f} {c:>9.2f} {l:>8.2f} {e:>8.2f} "
+              f"{sps:>9,.0f} {sps / envs[config]:>6.2f} {rel}")
+    for env, *_ in runners.values():
+        env.close()
 
 
 if __name__ == "__main__":

@@ -76,10 +76,11 @@ class TrainCfg:
     num_steps_per_env: int = 24
     max_iterations: int = 3000
     save_interval: int = 50
-    precision: Literal["float32", "bf16"] = "bf16"  # measured in cfg/train/base.yaml
+    # auto: bf16 where the hardware has native bf16, else float32 (vbcom/precision.py); measured in cfg/train/base.yaml
+    precision: Literal["auto", "float32", "bf16"] = "auto"
     # torch intra-op threads during the update (0: every core this process may use); collection keeps the
-    # env's setting (env.torch_threads), restored after each update
-    update_threads: int = 0
+    # env's setting (env.torch_threads), restored after each update. 1: never collapses on a busy machine
+    update_threads: int = 1
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)

@@ -23,15 +23,16 @@ from vbcom.checkpoint import check_compatible, load_checkpoint, make_meta, save_
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
+from vbcom.precision import resolve_precision
 
 
-def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
+def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
     """The dict rsl-rl's runner and Logger read, with VBComPPO's constructor arguments."""
     est = train.estimators
     algorithm = dict(to_dict(train.algorithm))
     algorithm.update(
         class_name="vbcom.ppo:VBComPPO",
-        use_mixed_precision=train.precision == "bf16",
+        use_mixed_precision=resolve_precision(train.precision, device)[0] == "bf16",
         return_target=est.return_target,
         switch_period=est.switch_period,
         return_lambda=est.lam,
@@ -61,7 +62,9 @@ class VBComRunner(OnPolicyRunner):
         self.train_cfg = from_dict(TrainCfg, resolved["train"], "configuration: train")
         self.policy_cfg = from_dict(PolicyCfg, resolved["policy"], "configuration: policy")
         self._in_learn = False
-        super().__init__(env, rsl_rl_cfg(self.train_cfg, self.policy_cfg),
+        # (float32 | bf16, why): what `precision` (auto by default) resolved to on this machine
+        self.precision = resolve_precision(self.train_cfg.precision, device)
+        super().__init__(env, rsl_rl_cfg(self.train_cfg, self.policy_cfg, device),
                          str(log_dir) if log_dir is not None else None, device)
         self.obs_dims = ObsDims.from_obs(self.env.get_observations(), self.env.num_actions)
         self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)

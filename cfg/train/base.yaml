@@ -8,23 +8,27 @@ num_steps_per_env: 24
 max_iterations: 3000
 # A checkpoint every save_interval iterations (plus the last one): a crash loses at most this many.
 save_interval: 50
-# float32 | bf16. bf16 runs the update's forward passes (actor, critic, both estimators) under
-# torch.autocast bfloat16 (AMX/AVX512-BF16 on CPU), output layers kept in float32; rollouts stay float32.
+# auto | float32 | bf16. bf16 runs the update's forward passes (actor, critic, both estimators) under
+# torch.autocast bfloat16, output layers kept in float32; rollouts stay float32. auto (vbcom/precision.py)
+# picks bf16 where the hardware computes it natively (CPU flag amx_bf16 or avx512_bf16; CUDA:
+# torch.cuda.is_bf16_supported()) and float32 elsewhere, where emulated bf16 made the update 3.9x slower
+# (issue 10: 27.85 s vs 7.18 s on a 2-core AVX-512 Xeon without AMX); train.py prints which and why.
 # Learning check, same seed and settings (bench/learning_check.py --threads 1 --iterations 100
 # --set train.estimators.num_learning_epochs=2; g1 blind, flat, 256 envs): mean episode return
 # 1.68 -> 2.53 (float32) vs 1.69 -> 2.52 (bf16), episode length 61.2 -> 73.0 vs 61.2 -> 71.2, velocity
-# estimator loss 0.020 -> 0.0046 vs 0.020 -> 0.0045: no difference beyond seed noise. The update is
-# 2.5x faster (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps, 1 update thread, 2 shared
-# cores: 9.4 s float32 vs 3.8 s bf16), so bf16 is the default; float32 stays available.
-precision: bf16
+# estimator loss 0.020 -> 0.0046 vs 0.020 -> 0.0045: no difference beyond seed noise. With AMX the update
+# is 2.5x faster (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps, 1 update thread, 2 shared
+# cores: 9.4 s float32 vs 3.8 s bf16).
+precision: auto
 # torch intra-op threads of the PPO update (estimators + PPO); 0: every core this process may use,
 # shared among torchrun's processes on one machine. The env sets torch to env.torch_threads (1) so that
 # torch does not fight MuJoCo's physics threads during collection; the runner raises it for the update
 # and restores it after (twice an iteration; a change cost well under 1 ms here). Only count cores that
 # are free: on 2 cores shared with another busy process, 2 update threads took 35-38 s per update
 # against 3.8-9.4 s on 1 thread (the threads wait at every op for the descheduled one), so on a shared
-# machine set it to 1.
-update_threads: 0
+# machine set it to 1. The default is 1: it never collapses when the machine is busy, and the update's
+# matrices (a few hundred wide) gain little from a second thread even on an idle one.
+update_threads: 1
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
 # TensorBoard event files in the run folder.
