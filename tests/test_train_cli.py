@@ -56,7 +56,7 @@ def test_resolved_configuration_composes_every_layer():
         ("train.estimators.horizon=5", "unknown key 'train.estimators.horizon'"),
         ("env.terrain.numrows=3", "unknown key 'env.terrain.numrows'"),
         ("bogus=1", "unknown key 'bogus'"),
-        ("train.precision=fp8", "'fp8' is not one of ['float32', 'bf16']"),
+        ("train.precision=fp8", "'fp8' is not one of ['auto', 'float32', 'bf16']"),
         ("train.estimators.switch_period=-1", "switch_period must be >= 0"),
         ("policy.type=blind", "contradicts the policy 'vision'"),
     ],
