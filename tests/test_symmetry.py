@@ -208,3 +208,47 @@ def test_symmetry_switch_rejects_a_mirror_loss_without_weight():
     resolved = compose("g1", "blind", "flat", overrides=["train.symmetry.use_mirror_loss=true"])
     with pytest.raises((ConfigError, ValueError), match="mirror_loss_coeff"):
         experiment_from_dict(resolved)
+
+
+@pytest.mark.parametrize("policy", ["vision", "blind"])
+def test_two_iterations_with_augmentation_and_mirror_loss(tmp_path, policy):
+    """Augmented minibatches (PPO and estimators) and the mirror loss run through VBComPPO's update."""
+    from tests.test_training import make_runner
+    from vbcom.symmetry import MirrorAugmentation
+
+    runner = make_runner(policy=policy, log_dir=tmp_path, num_envs=8, extra=[
+        "train.symmetry.use_data_augmentation=true", "train.symmetry.use_mirror_loss=true",
+        "train.symmetry.mirror_loss_coeff=0.5"])
+    alg = runner.alg
+    assert isinstance(alg.symmetry.data_augmentation_func, MirrorAugmentation)
+    assert alg.estimator_mirror is alg.symmetry.data_augmentation_func
+    seen, calls = [], []
+    forward = alg.actor.estimate_velocity
+    alg.actor.estimate_velocity = lambda h: (seen.append(h.shape[0]), forward(h))[1]
+    augment = alg.symmetry.data_augmentation_func
+
+    def recording(env=None, obs=None, actions=None):
+        calls.append((None if obs is None else (obs.batch_size[0], sorted(obs.keys())),
+                      None if actions is None else actions.shape[0]))
+        return augment(env=env, obs=obs, actions=actions)
+
+    alg.symmetry.data_augmentation_func = recording
+    runner.learn(2)
+    assert runner.iterations_done == 2
+    # minibatches: 8 envs x 4 steps / 2 = 16 rows; 2 epochs x 2 minibatches x 2 iterations = 8 of each kind
+    keys = ["critic", "proprio", "velocity_estimate"] + (["heightmap"] if policy == "vision" else [])
+    assert calls.count(((16, sorted(keys)), 16)) == 8  # augment_batch: observations and actions
+    assert calls.count((None, 16)) == 8  # the mirror loss mirrors the action means
+    assert len(calls) == 16
+    # the estimators' minibatches are doubled to 32 by the mirror
+    assert seen and set(seen) == {32}
+    obs = runner.env.get_observations()
+    with torch.no_grad():  # the stored groups are back in place and the actor still runs on them
+        assert runner.alg.actor(obs).shape == (8, runner.env.num_actions)
+
+
+def test_symmetry_off_builds_no_extension():
+    from tests.test_training import make_runner
+
+    runner = make_runner(policy="blind", num_envs=4)
+    assert runner.alg.symmetry is None and runner.alg.estimator_mirror is None

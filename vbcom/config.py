@@ -70,6 +70,28 @@ class EstimatorCfg:
 
 
 @dataclass
+class SymmetryCfg:
+    """Left-right mirror symmetry (rsl-rl's symmetry extension; maps in envs/observation_mirror.py)."""
+
+    use_data_augmentation: bool = False  # append mirrored samples to every PPO minibatch
+    use_mirror_loss: bool = False  # add mirror_loss_coeff * |pi(mirror(o)) - mirror(pi(o))|^2 to the PPO loss
+    mirror_loss_coeff: float = 0.0
+    augment_estimators: bool = True  # with data augmentation: the estimators also train on mirrored histories
+
+    def __post_init__(self) -> None:
+        if self.mirror_loss_coeff < 0.0:
+            raise ValueError(f"train.symmetry.mirror_loss_coeff must be >= 0, got {self.mirror_loss_coeff}")
+        if self.use_mirror_loss != (self.mirror_loss_coeff > 0.0):
+            raise ValueError(
+                f"train.symmetry.use_mirror_loss={self.use_mirror_loss} with mirror_loss_coeff={self.mirror_loss_coeff}: "
+                "the mirror loss needs a positive coefficient and a positive coefficient needs use_mirror_loss=true")
+
+    @property
+    def enabled(self) -> bool:
+        return self.use_data_augmentation or self.use_mirror_loss
+
+
+@dataclass
 class TrainCfg:
     """Runner settings (cfg/train/base.yaml)."""
 
@@ -84,6 +106,7 @@ class TrainCfg:
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
     estimators: EstimatorCfg = field(default_factory=EstimatorCfg)
+    symmetry: SymmetryCfg = field(default_factory=SymmetryCfg)
 
     def __post_init__(self) -> None:
         for name in ("num_steps_per_env", "save_interval", "max_iterations"):

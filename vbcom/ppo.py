@@ -84,6 +84,7 @@ class VBComPPO(PPO):
         estimator_max_grad_norm: float = 1.0,
         estimator_epochs: int = 2,
         update_threads: int = 0,
+        augment_estimators: bool = True,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,
         **ppo_kwargs,
@@ -105,6 +106,10 @@ class VBComPPO(PPO):
         self.estimator_max_grad_norm = estimator_max_grad_norm
         self.estimator_epochs = estimator_epochs
         self.update_threads = resolve_update_threads(update_threads)
+        # mirrored estimator minibatches (vbcom.symmetry) when PPO's minibatches are augmented too
+        sym = self.symmetry
+        self.estimator_mirror = (sym.data_augmentation_func if sym is not None and sym.use_data_augmentation
+                                 and augment_estimators else None)
         steps, envs = storage.num_transitions_per_env, storage.num_envs
         self.velocity_targets = torch.zeros(steps, envs, 3, device=self.device)
         self.velocity_estimates = torch.zeros(steps, envs, 3, device=self.device)  # what the actor saw
@@ -189,12 +194,15 @@ class VBComPPO(PPO):
             order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = order[i * minibatch : (i + 1) * minibatch]
-                batch = history[idx]
+                batch, velocity_target, return_target = history[idx], velocity_targets[idx], return_targets[idx]
+                if self.estimator_mirror is not None:
+                    batch, velocity_target, return_target = self.estimator_mirror.estimator_batch(
+                        batch, velocity_target, return_target)
                 with autocast:
                     velocity = self.actor.estimate_velocity(batch)
                     estimate = self.return_estimator.forward_fp32_head(batch)
-                velocity_loss = (velocity.float() - velocity_targets[idx]).pow(2).mean()
-                return_loss = (estimate.float() - return_targets[idx]).pow(2).mean()
+                velocity_loss = (velocity.float() - velocity_target).pow(2).mean()
+                return_loss = (estimate.float() - return_target).pow(2).mean()
                 self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
                 self._step(self.return_optimizer, list(self.return_estimator.parameters()), return_loss)
                 velocity_sum += velocity_loss.item()
@@ -255,5 +263,10 @@ class VBComPPO(PPO):
         nets = build_networks(policy_cfg, obs, dims)
         storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
         alg_cfg = {k: v for k, v in cfg["algorithm"].items() if k != "class_name"}
+        symmetry = cfg["vbcom"].get("symmetry")
+        if symmetry is not None:  # maps built and checked here, at start-up
+            from vbcom.symmetry import symmetry_cfg
+
+            alg_cfg.update(symmetry_cfg=symmetry_cfg(symmetry, env), augment_estimators=symmetry.augment_estimators)
         return VBComPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
                         multi_gpu_cfg=cfg["multi_gpu"], **alg_cfg)

@@ -49,7 +49,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
         "logger": train.logger,
         "obs_groups": {"actor": ["proprio", "proprio_history", "heightmap"], "critic": ["critic"]},
         "algorithm": algorithm,
-        "vbcom": {"policy": policy},
+        "vbcom": {"policy": policy, "symmetry": train.symmetry},
     }
 
 

@@ -64,3 +64,18 @@ estimators:
   # 100 with 2 passes as with 5 passes by iteration 50 (0.004), the return-estimator loss 0.018 vs 0.010;
   # the estimators then cost 0.9 s instead of ~2.0 s of a bf16 update (1 thread).
   num_learning_epochs: 2
+
+symmetry:
+  # Left-right mirror symmetry (rsl-rl's symmetry extension, vbcom/symmetry.py; the maps of every observation
+  # group and of the actions come from the robot's MJCF and the env's layout, envs/observation_mirror.py,
+  # and are checked at start-up). Off by default until the learning benchmark decides (see README).
+  # use_data_augmentation: every PPO minibatch also holds its mirror image (doubles the PPO update's work).
+  use_data_augmentation: false
+  # use_mirror_loss: add mirror_loss_coeff * MSE(pi(mirror(o)), mirror(pi(o))) on the action means;
+  # needs a positive coefficient (and a positive coefficient needs use_mirror_loss: true).
+  use_mirror_loss: false
+  mirror_loss_coeff: 0.0
+  # With data augmentation, the velocity and return estimators also train on the mirrored histories
+  # (targets: mirrored velocity, the same return): the estimate fed to the policy then mirrors with the
+  # state, as the policy's mirrored samples assume. Doubles the estimators' share of the update.
+  augment_estimators: true
