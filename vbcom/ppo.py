@@ -17,6 +17,10 @@ every minibatch: it is detached anyway, it saves a forward pass per minibatch, a
 the behaviour policy saw, so PPO's probability ratio starts at 1 although the estimator epochs have
 already moved the velocity estimator. Play and export (ActorCore) always compute it themselves.
 
+With mirror symmetry on (train.symmetry, vbcom/symmetry.py), rsl-rl's extension augments PPO's minibatches
+(whose observations then hold the stored `velocity_estimate`, mirrored as a linear velocity, instead of the
+history) and, with `augment_estimators`, the estimator minibatches get their mirror images too.
+
 The update (estimators and PPO) runs with `update_threads` torch threads; collection keeps the env's
 setting (EnvCfg.torch_threads, 1), restored after every update.
 """
