@@ -158,17 +158,17 @@ class ObservationMirror:
         out.groups, out.actions, out._on = {**self.groups, name: mirror}, self.actions, {}
         return out
 
-    def _map(self, name: str, device) -> MirrorMap:
+    def _map(self, name: str, mirror: MirrorMap, device) -> MirrorMap:
+        """`mirror` on `device`, moved there once."""
         key = (name, str(device))
         if key not in self._on:
-            source = self.actions if name is None else self.groups[name]
-            self._on[key] = source.to(device)
+            self._on[key] = mirror.to(device)
         return self._on[key]
 
     def mirror_group(self, name: str, x: torch.Tensor) -> torch.Tensor:
         if name not in self.groups:
             raise KeyError(f"no symmetry map for observation entry '{name}'; mirrored entries: {sorted(self.groups)}")
-        return self._map(name, x.device).apply(x)
+        return self._map(name, self.groups[name], x.device).apply(x)
 
     def mirror_obs(self, obs: TensorDict) -> TensorDict:
         """Every entry of `obs` mirrored (an entry without a map raises, naming it)."""
@@ -176,4 +176,4 @@ class ObservationMirror:
                           device=obs.device)
 
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        return self._map(None, actions.device).apply(actions)
+        return self._map("<actions>", self.actions, actions.device).apply(actions)

@@ -252,3 +252,27 @@ def test_symmetry_off_builds_no_extension():
 
     runner = make_runner(policy="blind", num_envs=4)
     assert runner.alg.symmetry is None and runner.alg.estimator_mirror is None
+
+
+def test_augmentation_function_concatenates_originals_and_mirrors_and_the_estimator_targets():
+    from vbcom.symmetry import MirrorAugmentation
+
+    env = env_for("g1", heightmap_enabled=False)
+    aug = MirrorAugmentation.from_env(env)
+    obs = env.get_observations()
+    stored = TensorDict({"proprio": obs["proprio"], "critic": obs["critic"],
+                         "velocity_estimate": torch.tensor([[0.5, 0.2, -0.1], [0.3, -0.4, 0.0]])}, batch_size=[2])
+    actions = torch.randn(2, env.num_actions)
+    out_obs, out_actions = aug(env=env, obs=stored, actions=actions)
+    assert out_obs.batch_size[0] == 4 and out_actions.shape == (4, env.num_actions)
+    torch.testing.assert_close(out_obs["velocity_estimate"][2:], torch.tensor([[0.5, -0.2, -0.1], [0.3, 0.4, 0.0]]))
+    torch.testing.assert_close(out_obs["proprio"][:2], obs["proprio"], rtol=0, atol=0)
+    perm, sign = expected_by_name(env.robot.joint_names)
+    torch.testing.assert_close(out_actions[2:], actions[:, perm] * torch.tensor(sign), rtol=0, atol=0)
+    history = obs["proprio_history"]
+    velocity = torch.tensor([[1.0, 0.25, 0.1], [0.0, -0.5, 0.2]])
+    returns = torch.tensor([3.0, 4.0])
+    h, v, g = aug.estimator_batch(history, velocity, returns)
+    torch.testing.assert_close(h, torch.cat([history, aug.mirror.mirror_group("proprio_history", history)]))
+    torch.testing.assert_close(v[2:], torch.tensor([[1.0, -0.25, 0.1], [0.0, 0.5, 0.2]]))
+    torch.testing.assert_close(g, torch.tensor([3.0, 4.0, 3.0, 4.0]))
