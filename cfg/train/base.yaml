@@ -68,7 +68,15 @@ estimators:
 symmetry:
   # Left-right mirror symmetry (rsl-rl's symmetry extension, vbcom/symmetry.py; the maps of every observation
   # group and of the actions come from the robot's MJCF and the env's layout, envs/observation_mirror.py,
-  # and are checked at start-up). Off by default until the learning benchmark decides (see README).
+  # and are checked at start-up). Off by default until the learning benchmark decides.
+  # First side-by-side check (bench/learning_check.py --robot g1 --policy blind --num-envs 128 --threads 1
+  # --precision bf16, with and without --set train.symmetry.use_data_augmentation=true, both runs at once on
+  # the 2 shared cores under heavy load from other jobs, one seed, read from the per-iteration printout as
+  # both were stopped after 20 min): at equal iterations 126-135, mean reward 2.71 with augmentation vs 2.40
+  # without, episode length 75 vs 76 steps, velocity-estimator loss 0.005 vs 0.006, goals reached 0 % in
+  # both (before issue 9's section-1 fixes); an iteration took 1.37x as long (8.7 s vs 6.4 s), so at equal
+  # wall-clock (1183 s) augmentation was at iteration 135 (reward 2.71), no augmentation at 185 (2.48).
+  # Too short and too noisy to choose the default.
   # use_data_augmentation: every PPO minibatch also holds its mirror image (doubles the PPO update's work).
   use_data_augmentation: false
   # use_mirror_loss: add mirror_loss_coeff * MSE(pi(mirror(o)), mirror(pi(o))) on the action means;
