@@ -99,7 +99,7 @@ class ParkourEnv(VecEnv):
         self.terrain = Terrain(cfg.terrain)
         self.scene = build_scene(robot, self.terrain, cfg.sim)
         self.model = self.scene.model
-        self.backend = make_backend(cfg.sim.backend, self.model, self.num_envs, cfg.sim.num_threads)
+        self.backend = make_backend(cfg.sim.backend, self.model, self.num_envs, cfg.sim.num_threads, device=self.device)
         self._resolve_model_ids()
         self._bind_state_views()
         self.domain_rand = DomainRandomizer(cfg.domain_rand, self.backend, robot.base_body, self.dt, seed=self.seed + 2)
@@ -169,7 +169,7 @@ class ParkourEnv(VecEnv):
         self.eval_tiles: tuple[torch.Tensor, torch.Tensor] | None = None
         self.sim_failures = 0  # unstable simulations reset so far
         self.successes = 0  # completed courses so far
-        self._ctrl = self.backend.ctrl
+        self._default_ctrl = torch.from_numpy(self._default_np).to(self._sim_device, self._t_ctrl.dtype)  # exact defaults
         self._gravity_dir = torch.tensor([0.0, 0.0, -1.0], device=dev).expand(n, 3)
         self.extras: dict = {}
         self._first_reset = True
@@ -216,27 +216,27 @@ class ParkourEnv(VecEnv):
     def _bind_state_views(self) -> None:
         """Zero-copy torch views of the backend's live arrays (refreshed in place by every step/reset).
 
-        The backend's outputs are read-only numpy arrays; torch cannot mark a tensor read-only, so the
-        views are created once here (the env only reads them) instead of converting every step.
+        The backend's outputs are read-only; torch cannot mark a tensor read-only, so the views are
+        created once here (the env only reads them) instead of converting every step. They live on the
+        backend's device (the host for mujoco_batch, the env's device for mjwarp).
         """
         b = self.backend
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
-            self._t_qpos = torch.from_numpy(b.qpos)
-            self._t_qvel = torch.from_numpy(b.qvel)
-            self._t_force = torch.from_numpy(b.actuator_force)
-            self._t_sensordata = torch.from_numpy(b.sensordata)
-            self._t_xpos = torch.from_numpy(b.xpos)
-            self._t_site_xpos = torch.from_numpy(b.site_xpos)
-        self._t_ctrl = torch.from_numpy(b.ctrl)  # writable: the PD targets go here
+        self._t_qpos, self._t_qvel = b.tensor("qpos"), b.tensor("qvel")
+        self._t_force = b.tensor("actuator_force")
+        self._t_sensordata = b.tensor("sensordata")
+        self._t_xpos, self._t_site_xpos = b.tensor("xpos"), b.tensor("site_xpos")
+        self._t_ctrl = b.tensor("ctrl")  # writable: the PD targets go here
+        self._t_mocap_pos, self._t_mocap_quat = b.tensor("mocap_pos"), b.tensor("mocap_quat")  # writable
+        self._sim_device = self._t_qpos.device
 
     def _read_state(self) -> None:
         """All per-robot state of the current physics step as float32 torch tensors on `device`.
 
-        Each backend array is converted once (float64 -> float32); the named fields are views into it."""
+        Each backend array is copied once (to float32 on `device`; a copy even where it already is, as
+        the backend overwrites its arrays in place); the named fields are views into the copy."""
         dev, f32, a = self.device, torch.float32, self.num_actions
-        qpos = self._t_qpos[:, :7 + a].to(dev, f32)
-        qvel = self._t_qvel[:, :6 + a].to(dev, f32)
+        qpos = self._t_qpos[:, :7 + a].to(dev, f32, copy=True)
+        qvel = self._t_qvel[:, :6 + a].to(dev, f32, copy=True)
         self.base_pos = qpos[:, 0:3]
         self.base_quat = qpos[:, 3:7]
         self.joint_pos = qpos[:, 7:7 + a]
@@ -246,7 +246,7 @@ class ParkourEnv(VecEnv):
         self.base_lin_vel = quat_rotate_inverse(self.base_quat, self.base_lin_vel_world)
         self.projected_gravity = quat_rotate_inverse(self.base_quat, self._gravity_dir)
         self.base_yaw = yaw_from_quat(self.base_quat)
-        self.torques = self._t_force.to(dev, f32)
+        self.torques = self._t_force.to(dev, f32, copy=True)
         # MuJoCo's contact sensor (body1 = the link, netforce) reports, in the world frame, the force the
         # link exerts on what it touches; the force ON the link is its negative (support force: +z)
         self.contact_forces = self._t_sensordata[:, self._force_cols].to(dev, f32).neg_()  # (N, B, 3)
@@ -499,7 +499,7 @@ class ParkourEnv(VecEnv):
         ids_np = ids.cpu().numpy()
         self.domain_rand.on_reset(ids_np)
         self.backend.reset(ids_np, qpos, qvel)
-        self._ctrl[ids_np] = self._default_np
+        self._t_ctrl[ids.to(self._sim_device)] = self._default_ctrl
         self.floor_z[ids] = spawn[:, 2]
         self.obstacles.clear(ids)
         self.commands.reset(ids, goals)
@@ -600,8 +600,10 @@ class ParkourEnv(VecEnv):
         half_t = torch.tensor(half, dtype=torch.float32, device=self.device).expand(n, 3)
         center = torch.cat([center_xy, (ground + half_t[:, 2])[:, None]], dim=1)
         mocap = self.scene.obstacle_mocap_id
-        self.backend.mocap_pos[ids_np, mocap] = center.cpu().double().numpy()
-        self.backend.mocap_quat[ids_np, mocap] = yaw_quat(yaw.cpu().double().numpy())
+        sim_ids = ids.to(self._sim_device)
+        self._t_mocap_pos[sim_ids, mocap] = center.to(self._sim_device, self._t_mocap_pos.dtype)
+        quat = torch.from_numpy(yaw_quat(yaw.cpu().double().numpy()))
+        self._t_mocap_quat[sim_ids, mocap] = quat.to(self._sim_device, self._t_mocap_quat.dtype)
         self.obstacles.place(ids, center, half_t, yaw)
 
     def _set_obstacle_size(self, ids: np.ndarray, half: np.ndarray) -> None:
@@ -634,7 +636,7 @@ class ParkourEnv(VecEnv):
         qpos[:, 7:7 + a] = self._default_np
         ids_np = ids.cpu().numpy()
         self.backend.reset(ids_np, qpos, np.zeros((n, self.model.nv)))
-        self._ctrl[ids_np] = self._default_np
+        self._t_ctrl[ids.to(self._sim_device)] = self._default_ctrl
         self.obstacles.clear(ids)
         self.last_joint_vel[ids] = 0.0
         self._read_state()

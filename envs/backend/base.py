@@ -4,7 +4,11 @@ The environment (observations, rewards, terrain, resets) talks to the simulator 
 class, so a GPU backend (MuJoCo Warp) can replace the CPU batch without touching those layers.
 
 Array conventions (every backend):
-- All arrays are numpy, float64, with the batch first: `(num_envs, ...)`.
+- Arrays have the batch first: `(num_envs, ...)`. The CPU backend's are numpy float64; MuJoCo Warp's
+  (envs/backend/mjwarp.py) are float32, numpy views on its CPU device and torch tensors on a GPU.
+  `tensor(name)` gives a zero-copy torch view of any state or output array on every backend: the env
+  binds those once (ParkourEnv._bind_state_views) and writes through them, so the same env code runs
+  on either backend and device.
 - State arrays `qpos, qvel, ctrl, mocap_pos, mocap_quat` are writable *live views*: a write is the
   simulation's state at its next `step`. Writing `qpos`/`qvel` directly does not refresh the derived
   outputs; use `reset` for that.
@@ -21,8 +25,11 @@ from __future__ import annotations
 
 import abc
 
+import warnings
+
 import mujoco
 import numpy as np
+import torch
 
 # MjData outputs every backend refreshes after each call; the env reads these.
 DEFAULT_OUTPUTS = ("xpos", "xquat", "site_xpos", "sensordata", "actuator_force")
@@ -30,6 +37,9 @@ DEFAULT_OUTPUTS = ("xpos", "xquat", "site_xpos", "sensordata", "actuator_force")
 
 class SimBackend(abc.ABC):
     """A batch of `num_envs` simulations of one compiled MjModel."""
+
+    # True for backends that live on the env's torch device (make_backend passes it as `device`)
+    follows_env_device = False
 
     # -- sizes and the host model ------------------------------------------------------------------
     @property
@@ -114,6 +124,18 @@ class SimBackend(abc.ABC):
         """(N, nu) actuator forces (joint torques for the robot's position actuators)."""
         return self.output("actuator_force")
 
+    def tensor(self, name: str) -> torch.Tensor:
+        """Zero-copy torch view of state field `name` (qpos, qvel, ctrl, mocap_pos, mocap_quat; writable)
+        or of output `name` (read it only), on the backend's device."""
+        array = getattr(self, name) if name in ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat") else self.output(name)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+            return torch.from_numpy(array)
+
+    def describe(self) -> str:
+        """One line naming the backend, its device and size (the training header prints it)."""
+        return f"{type(self).__name__} on cpu, {self.num_envs} simulations"
+
     # -- stepping ---------------------------------------------------------------------------------
     @abc.abstractmethod
     def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -170,3 +192,33 @@ class SimBackend(abc.ABC):
         if self.model.njnt == 0 or self.model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
             raise ValueError("push: the model's first joint must be the base's free joint")
         self.qvel[ids, 0:3] += dvel
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _check_sim(self, sim: int) -> int:
+        sim = int(sim)
+        if not 0 <= sim < self.num_envs:
+            raise ValueError(f"simulation id {sim} out of range [0, {self.num_envs})")
+        return sim
+
+    def _check_ids(self, ids) -> tuple[np.ndarray, np.ndarray]:
+        """(sorted unique int32 ids, the permutation that sorts the caller's rows); boolean masks
+        are accepted. Errors name the bad id."""
+        ids = np.asarray(ids)
+        if ids.dtype == bool:
+            if ids.shape != (self.num_envs,):
+                raise ValueError(f"a boolean id mask must have shape ({self.num_envs},), got {ids.shape}")
+            sel = np.flatnonzero(ids).astype(np.int32)
+            return sel, np.arange(sel.size)
+        if ids.ndim != 1:
+            raise ValueError(f"ids must be one-dimensional, got shape {ids.shape}")
+        if ids.size and not np.issubdtype(ids.dtype, np.integer):
+            raise ValueError(f"ids must be integers, got {ids.dtype}")
+        ids = ids.astype(np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
+            bad = ids[(ids < 0) | (ids >= self.num_envs)][0]
+            raise ValueError(f"simulation id {bad} out of range [0, {self.num_envs})")
+        order = np.argsort(ids, kind="stable")
+        ids = ids[order]
+        if ids.size > 1 and (ids[1:] == ids[:-1]).any():
+            raise ValueError(f"ids must be unique; {ids[1:][ids[1:] == ids[:-1]][0]} appears twice")
+        return ids.astype(np.int32), order

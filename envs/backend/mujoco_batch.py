@@ -85,6 +85,9 @@ class MujocoBatchBackend(SimBackend):
     def model(self) -> mujoco.MjModel:
         return self._model
 
+    def describe(self) -> str:
+        return f"mujoco_batch (MuJoCo {mujoco.__version__}) on cpu, {self.num_envs} simulations, {self.num_threads} threads"
+
     @property
     def batch(self) -> mjbatch.Batch:
         """The underlying `mujoco.batch.Batch` (for benchmarks and tools; the env should not need it)."""
@@ -229,33 +232,3 @@ class MujocoBatchBackend(SimBackend):
 
     def get_model(self, sim: int, model: mujoco.MjModel | None = None) -> mujoco.MjModel:
         return self._batch.get_model(self._check_sim(sim), model)
-
-    # -- helpers --------------------------------------------------------------------------------
-    def _check_sim(self, sim: int) -> int:
-        sim = int(sim)
-        if not 0 <= sim < self.num_envs:
-            raise ValueError(f"simulation id {sim} out of range [0, {self.num_envs})")
-        return sim
-
-    def _check_ids(self, ids) -> tuple[np.ndarray, np.ndarray]:
-        """(sorted unique int32 ids, the permutation that sorts the caller's rows); boolean masks
-        are accepted. Errors name the bad id."""
-        ids = np.asarray(ids)
-        if ids.dtype == bool:
-            if ids.shape != (self.num_envs,):
-                raise ValueError(f"a boolean id mask must have shape ({self.num_envs},), got {ids.shape}")
-            sel = np.flatnonzero(ids).astype(np.int32)
-            return sel, np.arange(sel.size)
-        if ids.ndim != 1:
-            raise ValueError(f"ids must be one-dimensional, got shape {ids.shape}")
-        if ids.size and not np.issubdtype(ids.dtype, np.integer):
-            raise ValueError(f"ids must be integers, got {ids.dtype}")
-        ids = ids.astype(np.int64)
-        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
-            bad = ids[(ids < 0) | (ids >= self.num_envs)][0]
-            raise ValueError(f"simulation id {bad} out of range [0, {self.num_envs})")
-        order = np.argsort(ids, kind="stable")
-        ids = ids[order]
-        if ids.size > 1 and (ids[1:] == ids[:-1]).any():
-            raise ValueError(f"ids must be unique; {ids[1:][ids[1:] == ids[:-1]][0]} appears twice")
-        return ids.astype(np.int32), order
