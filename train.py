@@ -78,6 +78,8 @@ def main(argv: list[str] | None = None) -> Path:
     seed = exp.run.seed + info.global_rank  # each process its own robots and noise
     torch.manual_seed(seed)
     env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
+    if info.is_main:
+        print(f"simulation: {env.backend.describe()}; learning on {device}", flush=True)
     runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device)
     if args.resume:
         runner.load(args.resume)

@@ -44,6 +44,8 @@ else:
     IMPORT_ERROR = None
 
 _STATE = ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat")
+# acceleration-stage outputs that mujoco_warp.reset_data leaves as they were; the contract zeroes them
+_ACC_OUTPUTS = ("actuator_force", "qfrc_actuator", "qfrc_constraint", "qfrc_smooth", "cacc", "cfrc_int", "cfrc_ext")
 # fields whose per-world change needs derived model constants recomputed (mujoco_warp.set_const groups)
 _SETCONST_ALL = {"qpos0", "body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat",
                  "dof_armature", "actuator_gear", "actuator_armature", "eq_data"}
@@ -52,6 +54,23 @@ _SETCONST_FIXED = {"geom_size", "hfield_size"}
 _SETCONST_OUTPUTS = ("body_subtreemass", "body_invweight0", "dof_invweight0", "tendon_invweight0",
                      "tendon_length0", "actuator_acc0", "geom_aabb", "geom_rbound", "eq_data",
                      "cam_pos0", "cam_poscom0", "cam_mat0", "light_pos0", "light_poscom0", "light_dir0")
+
+
+def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product of (..., 4) (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], dim=-1)
+
+
+def _quat_to_mat(q: torch.Tensor) -> torch.Tensor:
+    """(..., 4) unit (w, x, y, z) quaternions -> (..., 9) row-major rotation matrices (MuJoCo's xmat)."""
+    q = q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], dim=-1)
 
 
 def available() -> bool:
@@ -251,6 +270,9 @@ class MjWarpBackend(SimBackend):
         self._launch(work)
         self._t["qpos"][rows] = torch.from_numpy(qpos[order]).to(self._tdev, torch.float32)
         self._t["qvel"][rows] = torch.from_numpy(qvel[order]).to(self._tdev, torch.float32)
+        for name in _ACC_OUTPUTS:
+            if isinstance(getattr(self._d, name, None), wp.array):
+                self.tensor(name)[rows] = 0
         self._launch(self._refresh)  # deterministic in qpos/qvel: the other worlds' outputs do not change
         self._failed[ids] = False
         for i in ids.tolist():
@@ -365,6 +387,8 @@ class MjWarpBackend(SimBackend):
             field.copy_(src)
         else:
             field[torch.from_numpy(rows.astype(np.int64)).to(self._tdev)] = src
+        if name in ("geom_pos", "geom_quat"):
+            self._place_static_geoms(rows)
         groups = None
         if name in _SETCONST_ALL:
             groups = mjw.SetConstGroup.ALL
@@ -374,6 +398,32 @@ class MjWarpBackend(SimBackend):
             # every world's constants are recomputed; worlds whose inputs did not change get the same values
             self._launch(lambda: mjw.set_const(self._m, self._d, groups=groups))
             self._launch(self._refresh)
+
+    def _place_static_geoms(self, rows: np.ndarray | None) -> None:
+        """World poses of the static geoms (welded to the world, e.g. terrain boxes) of worlds `rows`.
+
+        MuJoCo Warp computes them once, in make_data, and its kinematics skips them; a per-world
+        geom_pos / geom_quat (issue 10's per-simulation terrain) must be carried into them here."""
+        m = self._model
+        body = m.geom_bodyid
+        static = np.flatnonzero((m.body_weldid[body] == 0) & (m.body_mocapid[m.body_rootid[body]] == -1))
+        if static.size == 0:
+            return
+        sel = slice(None) if rows is None else torch.from_numpy(rows.astype(np.int64)).to(self._tdev)
+        g = torch.from_numpy(static).to(self._tdev)
+        b = torch.from_numpy(body[static].astype(np.int64)).to(self._tdev)
+        xpos, xquat = self.tensor("xpos")[sel][:, b], self.tensor("xquat")[sel][:, b]
+        pos = self._expand("geom_pos")[sel][:, g] if "geom_pos" in self._model_views else \
+            torch.from_numpy(m.geom_pos[static]).to(self._tdev, xpos.dtype).expand_as(xpos)
+        quat = self._expand("geom_quat")[sel][:, g] if "geom_quat" in self._model_views else \
+            torch.from_numpy(m.geom_quat[static]).to(self._tdev, xpos.dtype).expand_as(xquat)
+        rot = _quat_to_mat(xquat).view(*xquat.shape[:-1], 3, 3)
+        geom_xpos = xpos + (rot @ pos.unsqueeze(-1)).squeeze(-1)
+        geom_xmat = _quat_to_mat(_quat_mul(xquat, quat))
+        out_pos, out_mat = self.tensor("geom_xpos"), self.tensor("geom_xmat")
+        rows_t = torch.arange(self._nworld, device=self._tdev) if rows is None else sel
+        out_pos[rows_t[:, None], g] = geom_xpos.to(out_pos.dtype)
+        out_mat[rows_t[:, None], g] = geom_xmat.to(out_mat.dtype)
 
     def model_field(self, name: str) -> np.ndarray:
         self._check_model_field(name)
