@@ -4,11 +4,15 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# Warp's compiled kernels (the MuJoCo Warp tests) are cached in the checkout, in an ignored folder:
+# the first `make test` compiles them (about a minute on 2 cores), later runs load them
+export WARP_CACHE_PATH ?= $(CURDIR)/.cache/warp
 
+# the gpu extra (MuJoCo Warp) needs Python >= 3.11; on older Pythons its tests skip with the reason
 $(STAMP): setup.py requirements-cpu.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q -r requirements-cpu.txt
-	$(PY) -m pip install -q -e ".[test,video]"
+	$(PY) -m pip install -q -e ".[test,video,gpu]"
 	touch $(STAMP)
 
 .PHONY: install test demo bench

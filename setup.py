@@ -20,5 +20,10 @@ setup(
         "tqdm>=4.66",
         "imageio>=2.34",
     ],
-    extras_require={"test": ["pytest>=8"], "video": ["imageio-ffmpeg>=0.5"]},
+    extras_require={
+        "test": ["pytest>=8"],
+        "video": ["imageio-ffmpeg>=0.5"],
+        # sim.backend: mjwarp (MuJoCo Warp: GPU, or Warp's CPU device for correctness); Python >= 3.11
+        "gpu": ["mujoco-warp>=4.0,<4.1; python_version >= '3.11'", "warp-lang>=1.15; python_version >= '3.11'"],
+    },
 )

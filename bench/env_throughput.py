@@ -319,7 +319,12 @@ def main(argv=None) -> None:
     p.add_argument("--compare-backends", action="store_true")
     p.add_argument("--profile", action="store_true", help="cProfile of the env step at --threads")
     p.add_argument("--sections", action="store_true", help="wall and CPU ms of each part of the env step")
+    p.add_argument("--backend", default="mujoco_batch", choices=["mujoco_batch", "mjwarp"],
+                   help="simulation backend (mjwarp: MuJoCo Warp, the env and physics on --device)")
+    p.add_argument("--device", default="cpu", help="torch device of the env (cuda for mjwarp on a GPU)")
     args = p.parse_args(argv)
+    if args.backend != "mujoco_batch":
+        return device_rates(args)
     if args.num_envs < 1 or args.threads < 1 or args.steps < 1 or args.repeats < 1:
         p.error("--num-envs, --threads, --steps and --repeats must be >= 1")
 
@@ -367,6 +372,41 @@ def main(argv=None) -> None:
         print(f"{'env own work (step - physics)':>46} | {(wall - phys_w) * 1e3:7.2f} | {(cpu - phys_c) * 1e3:7.2f}")
     raw, rate = results[args.threads]
     print(f"ratio={rate / raw:.3f}" if raw is not None else "ratio=nan")
+
+
+def device_rates(args) -> None:
+    """env-steps/s of the whole env and of backend.step alone on a device backend (MuJoCo Warp), side by side."""
+    import torch
+
+    import robots
+    from envs.config import load_env_cfg
+    from envs.parkour_env import ParkourEnv
+
+    cfg = load_env_cfg(overrides={"sim": {"backend": args.backend, "num_threads": args.threads}})
+    t0 = time.perf_counter()
+    env = ParkourEnv(cfg, robots.load(args.robot), args.num_envs, args.device, 0)
+    env.reset()
+    sync = torch.cuda.synchronize if env.device.type == "cuda" else (lambda: None)
+    run_env(env, 2)  # first steps: kernel load / CUDA graph capture
+    sync()
+    start_s = time.perf_counter() - t0
+    env_rates, phys_rates = [], []
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        run_env(env, args.steps)
+        sync()
+        env_rates.append(args.num_envs * args.steps / (time.perf_counter() - t))
+        t = time.perf_counter()
+        for _ in range(args.steps):
+            env.backend.step(env.decimation)
+        sync()
+        phys_rates.append(args.num_envs * args.steps / (time.perf_counter() - t))
+    m = env.model
+    print(f"{env.backend.describe()}")
+    print(f"robot {args.robot}: nq={m.nq} nv={m.nv} ngeom={m.ngeom}; {args.num_envs} worlds; decimation "
+          f"{env.decimation}; {args.steps} steps x {args.repeats} repeats (medians); start incl. compile {start_s:.1f} s")
+    env_sps, phys_sps = statistics.median(env_rates), statistics.median(phys_rates)
+    print(f"env steps/s {env_sps:.0f} | backend.step env-steps/s {phys_sps:.0f} | env/physics {env_sps / phys_sps:.3f}")
 
 
 if __name__ == "__main__":

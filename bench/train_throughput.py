@@ -37,8 +37,8 @@ def build(args, precision: str, env=None):
     resolved = compose(args.robot, args.policy, args.terrain, run={"num_envs": args.num_envs}, overrides=overrides)
     exp = experiment_from_dict(resolved)
     if env is None:
-        env = ParkourEnv(exp.env, exp.robot, args.num_envs, device="cpu", seed=0)
-    return env, VBComRunner(env, resolved, log_dir=None, device="cpu")
+        env = ParkourEnv(exp.env, exp.robot, args.num_envs, device=args.device, seed=0)
+    return env, VBComRunner(env, resolved, log_dir=None, device=args.device)
 
 
 def time_estimators(alg) -> list[float]:
@@ -92,6 +92,8 @@ def main(argv=None) -> None:
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--precisions", nargs="+", default=["float32", "bf16"], choices=["float32", "bf16"])
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--device", default="cpu", help="torch device of env and learning (cuda: add "
+                   "--set env.sim.backend=mjwarp for the physics on the GPU too)")
     args = p.parse_args(argv)
 
     env, runner = None, None
