@@ -43,7 +43,7 @@ class SimCfg:
     dt: float = 0.005  # physics timestep (s)
     decimation: int = 4  # physics substeps per policy step (policy at 1 / (dt * decimation) = 50 Hz)
     num_threads: int = 2  # threads of the batch (use the machine's physical cores)
-    backend: str = "mujoco_batch"  # envs.backend.BACKENDS key
+    backend: str = "mujoco_batch"  # envs.backend.BACKENDS key: mujoco_batch (CPU) or mjwarp (MuJoCo Warp, the env's device; needs .[gpu])
     integrator: Literal["Euler", "RK4", "implicit", "implicitfast"] = "implicitfast"  # stable with PD damping, cheap
     solver: Literal["PGS", "CG", "Newton"] = "Newton"  # few iterations to converge for contact-rich legs
     cone: Literal["pyramidal", "elliptic"] = "pyramidal"  # cheaper than elliptic, adequate for walking
