@@ -47,8 +47,8 @@ def build(args, config: str, env=None):
     resolved = compose(args.robot, args.policy, args.terrain, run={"num_envs": args.num_envs}, overrides=overrides)
     exp = experiment_from_dict(resolved)
     if env is None:
-        env = ParkourEnv(exp.env, exp.robot, args.num_envs, device="cpu", seed=0)
-    return env, VBComRunner(env, resolved, log_dir=None, device="cpu")
+        env = ParkourEnv(exp.env, exp.robot, args.num_envs, device=args.device, seed=0)
+    return env, VBComRunner(env, resolved, log_dir=None, device=args.device)
 
 
 def time_estimators(alg) -> list[float]:
@@ -112,6 +112,8 @@ def main(argv=None) -> None:
     p.add_argument("--configs", nargs="+", default=["default", "before", "before-f32-1t", "before-bf16-1t"],
                    choices=list(CONFIGS))
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--device", default="cpu", help="torch device of env and learning (cuda: add "
+                   "--set env.sim.backend=mjwarp for the physics on the GPU too)")
     args = p.parse_args(argv)
 
     runners, results, envs = {}, {}, {}
