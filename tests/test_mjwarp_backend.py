@@ -27,6 +27,7 @@ from envs.config import EnvCfg  # noqa: E402
 from envs.scene import build_scene  # noqa: E402
 from envs.terrain import Terrain  # noqa: E402
 from envs.terrain.config import TerrainCfg  # noqa: E402
+from envs.terrain.course_boxes import CourseTerrainPhysics  # noqa: E402
 
 POS_TOL, VEL_TOL, FORCE_ABS, FORCE_REL = 1e-3, 3e-2, 2.0, 0.02
 STEPS, DECIMATION = 10, 4
@@ -130,6 +131,51 @@ def test_follows_mujoco_batch_on_flat_ground_and_each_obstacle_type(world):
         assert feet <= touched[name], (name, touched[name])
     assert hands <= touched["obstacle"] and not hands & touched["flat"]
     assert np.asarray(gpu.qpos)[names.index("hurdle"), 2] > 2 * _box(terrain, "hurdle")[2] + 0.6  # still on top
+
+
+def test_per_course_pool_follows_mujoco_batch_after_it_moved_tiles(world):
+    """terrain.collision: course (issue 10's pool of static boxes placed per simulation) on MuJoCo Warp:
+    each world's pool first on a neighbouring course, then on its own; the same starts as above then give
+    the same contacts and motion as on the CPU backend's pool."""
+    robot, terrain, _ = world
+    physics = [CourseTerrainPhysics(terrain, margin=1.0) for _ in range(2)]
+    model = build_scene(robot, physics[0], EnvCfg().sim).model
+    names, qpos, qvel = _starts(robot, terrain, model)
+    n = len(names)
+    cpu, gpu = _pair(model, n)
+    rows = np.zeros(n, dtype=int)
+    cols = (qpos[:, 1] // TERRAIN.tile_width).astype(int)  # the course each start is on
+    assert sorted(cols.tolist()) == list(range(TERRAIN.num_cols))
+    for p, b in zip(physics, (cpu, gpu)):
+        p.bind(b)
+        p.place(np.arange(n), rows, (cols + 1) % TERRAIN.num_cols)
+    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+    for b in (cpu, gpu):
+        b.step(1)  # on a neighbour's course: no ground under the feet
+    assert not np.asarray(gpu.sensordata).any() and not np.asarray(cpu.sensordata).any()
+    for p in physics:
+        p.place(np.arange(n), rows, cols)
+    np.testing.assert_allclose(gpu.model_field("geom_size"), cpu.model_field("geom_size"), atol=1e-6)
+    np.testing.assert_allclose(gpu.model_field("geom_aabb"), cpu.model_field("geom_aabb"), atol=1e-6)
+    np.testing.assert_allclose(gpu.model_field("geom_rbound"), cpu.model_field("geom_rbound"), atol=1e-6)
+    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+    contact_cols = _contact_cols(model, robot)
+    feet, hands = set(robot.foot_bodies), {b for b in robot.collision_bodies if "hand" in b}
+    touched = {name: set() for name in names}
+    for step in range(STEPS):
+        cpu.step(DECIMATION)
+        gpu.step(DECIMATION)
+        assert not gpu.failed().any() and not cpu.failed().any()
+        _assert_close(cpu, gpu, f"on the course pool after policy step {step}")
+        for i, name in enumerate(names):
+            touched[name] |= _touching(gpu, contact_cols, i, robot.collision_bodies)
+    for name in names:
+        assert feet <= touched[name], (name, touched[name])
+    assert hands <= touched["obstacle"] and not hands & touched["flat"]
+    assert np.asarray(gpu.qpos)[names.index("hurdle"), 2] > 2 * _box(terrain, "hurdle")[2] + 0.6  # on the hurdle
+    rendered = gpu.get_model(names.index("hurdle"))  # rendering draws the world's own pool
+    k = physics[1].body_ids
+    np.testing.assert_allclose(rendered.body_pos[k], physics[1].pos[0, cols[names.index("hurdle")]], atol=1e-6)
 
 
 def test_reset_by_mask_restores_defaults_and_leaves_other_worlds_untouched(world):

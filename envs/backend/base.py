@@ -170,6 +170,54 @@ class SimBackend(abc.ABC):
     def model_field(self, name: str) -> np.ndarray:
         """(N, ...) read-only per-simulation values of MjModel field `name`."""
 
+    @abc.abstractmethod
+    def place_static_boxes(self, ids: np.ndarray, body_ids: np.ndarray, pos: np.ndarray, half: np.ndarray,
+                           rgba: np.ndarray) -> None:
+        """Move and resize the static boxes `body_ids` of simulations `ids` (per-simulation terrain).
+
+        Each of the K bodies `body_ids` is a child of the world without joints (so welded to it) holding
+        one box geom, centred and unrotated at the body origin, with its inertial frame there too.
+        `pos` (n, K, 3) are the boxes' world centres, `half` (n, K, 3) their half sizes, `rgba` (n, K, 4)
+        their colours, rows in the order of `ids`. The backend updates everything its collision detection
+        derives from them (bounding spheres and boxes, BVH, static geom poses) and nothing more: such a
+        body carries no degree of freedom, so no other derived constant depends on it (no full
+        mj_setConst, unlike `set_model_field` of body_pos/geom_size). Contacts use the new boxes from the
+        next `step`; body outputs (`xpos`) follow at the next `step`/`reset`."""
+
+    def _static_box_geoms(self, body_ids: np.ndarray) -> np.ndarray:
+        """The box geom of each body in `body_ids`, after checking the contract of `place_static_boxes`."""
+        m = self.model
+        body_ids = np.asarray(body_ids)
+        if body_ids.ndim != 1 or (body_ids.size and not np.issubdtype(body_ids.dtype, np.integer)):
+            raise ValueError(f"place_static_boxes: body_ids must be a 1-D integer array, got {body_ids.dtype} {body_ids.shape}")
+        if body_ids.size and (body_ids.min() < 1 or body_ids.max() >= m.nbody):
+            raise ValueError(f"place_static_boxes: body ids must be in [1, {m.nbody}), got {body_ids.min()}..{body_ids.max()}")
+        geoms = m.body_geomadr[body_ids]
+        ok = ((m.body_parentid[body_ids] == 0) & (m.body_jntnum[body_ids] == 0) & (m.body_mocapid[body_ids] == -1)
+              & (m.body_geomnum[body_ids] == 1) & (m.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_BOX)
+              & (np.abs(m.geom_pos[geoms]).max(axis=1) == 0) & (np.abs(m.body_ipos[body_ids]).max(axis=1) == 0)
+              & (m.geom_quat[geoms] == (1, 0, 0, 0)).all(axis=1) & (m.body_quat[body_ids] == (1, 0, 0, 0)).all(axis=1)
+              & (m.body_iquat[body_ids] == (1, 0, 0, 0)).all(axis=1))
+        if not ok.all():
+            bad = int(body_ids[~ok][0])
+            raise ValueError(f"place_static_boxes: body {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bad)!r} (id {bad}) "
+                             "is not a static box: a jointless child of the world with one unrotated box geom, "
+                             "geom and inertial frame at the body origin")
+        return geoms
+
+    def _check_box_values(self, n: int, k: int, pos, half, rgba) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = []
+        for name, value, width in (("pos", pos, 3), ("half", half, 3), ("rgba", rgba, 4)):
+            value = np.asarray(value, dtype=np.float64)
+            if value.shape != (n, k, width):
+                raise ValueError(f"place_static_boxes: {name} must have shape {(n, k, width)}, got {value.shape}")
+            if not np.isfinite(value).all():
+                raise ValueError(f"place_static_boxes: {name} contains NaN or inf")
+            out.append(value)
+        if (out[1] <= 0).any():
+            raise ValueError(f"place_static_boxes: half sizes must be > 0, got a minimum of {out[1].min()}")
+        return out[0], out[1], out[2]
+
     # -- rendering support ------------------------------------------------------------------------
     @abc.abstractmethod
     def get_data(self, sim: int, data: mujoco.MjData | None = None) -> mujoco.MjData:

@@ -425,6 +425,29 @@ class MjWarpBackend(SimBackend):
         out_pos[rows_t[:, None], g] = geom_xpos.to(out_pos.dtype)
         out_mat[rows_t[:, None], g] = geom_xmat.to(out_mat.dtype)
 
+    def place_static_boxes(self, ids, body_ids, pos, half, rgba) -> None:
+        """See SimBackend: writes body_pos, geom_size/rgba/rbound/aabb (what MuJoCo Warp's broadphase and
+        narrowphase read; it has no body BVH) and the boxes' world poses geom_xpos/geom_xmat, which its
+        kinematics never recomputes for geoms welded to the world."""
+        rows, order = self._check_ids(ids)
+        body_ids = np.asarray(body_ids)
+        geoms = self._static_box_geoms(body_ids)
+        pos, half, rgba = self._check_box_values(rows.size, body_ids.size, pos, half, rgba)
+        if rows.size == 0 or body_ids.size == 0:
+            return
+        pos, half, rgba = pos[order], half[order], rgba[order]
+        aabb = np.concatenate([np.zeros_like(half), half], axis=2)  # centre offset 0, then the half sizes
+        r = torch.from_numpy(rows.astype(np.int64)).to(self._tdev)[:, None]
+        b = torch.from_numpy(body_ids.astype(np.int64)).to(self._tdev)
+        g = torch.from_numpy(geoms.astype(np.int64)).to(self._tdev)
+        for name, cols, values in (("body_pos", b, pos), ("geom_size", g, half), ("geom_rgba", g, rgba),
+                                   ("geom_rbound", g, np.linalg.norm(half, axis=2)), ("geom_aabb", g, aabb),
+                                   ("geom_xpos", g, pos)):
+            field = self.tensor(name) if name == "geom_xpos" else self._expand(name)
+            field[r, cols] = torch.from_numpy(values).to(self._tdev, field.dtype)
+        xmat = self.tensor("geom_xmat")  # body and geom unrotated (checked): identity
+        xmat[r, g] = torch.eye(3, dtype=xmat.dtype, device=self._tdev).reshape(9)
+
     def model_field(self, name: str) -> np.ndarray:
         self._check_model_field(name)
         template = np.asarray(getattr(self._model, name))

@@ -209,6 +209,27 @@ class MujocoBatchBackend(SimBackend):
         if name in mujoco.MjModel._setconst_inputs:  # noqa: SLF001 - MuJoCo's list of mj_setConst inputs
             self._batch.set_const(None if ids is None else rows)
 
+    def place_static_boxes(self, ids, body_ids, pos, half, rgba) -> None:
+        """See SimBackend: writes body_pos, geom_size/rgba/rbound/aabb and the body's one-leaf bvh_aabb
+        (MuJoCo's midphase reads the BVH, stored in the inertial frame, here the body origin)."""
+        rows, order = self._check_ids(ids)
+        body_ids = np.asarray(body_ids)
+        geoms = self._static_box_geoms(body_ids)
+        pos, half, rgba = self._check_box_values(rows.size, body_ids.size, pos, half, rgba)
+        if rows.size == 0 or body_ids.size == 0:
+            return
+        m = self._model
+        if not (m.body_bvhnum[body_ids] == 1).all():
+            bad = int(body_ids[m.body_bvhnum[body_ids] != 1][0])
+            raise ValueError(f"place_static_boxes: body id {bad} must hold exactly one BVH leaf (its one box)")
+        pos, half, rgba = pos[order], half[order], rgba[order]
+        aabb = np.concatenate([np.zeros_like(half), half], axis=2)  # centre offset 0, then the half sizes
+        r = rows[:, None]
+        for name, cols, values in (("body_pos", body_ids, pos), ("geom_size", geoms, half), ("geom_rgba", geoms, rgba),
+                                   ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb),
+                                   ("bvh_aabb", m.body_bvhadr[body_ids], aabb)):
+            self._expand(name)[r, cols] = values
+
     def model_field(self, name: str) -> np.ndarray:
         if name not in mjbatch.MODEL_FIELDS:
             raise ValueError(f"{name!r} is not a per-simulation MjModel field (see mujoco.batch.MODEL_FIELDS)")

@@ -3,10 +3,11 @@
 A robot only ever touches the tile it is on (and a margin into its neighbours). With `collision:
 course` the scene gets a pool of `size` box bodies (one box geom each, welded to the world) instead of
 the ~760 static boxes of the whole terrain, and every simulation places its pool onto its own tile at
-reset through per-simulation model fields: `body_pos`, `geom_size`, `geom_aabb`, `geom_rbound`,
-`geom_rgba` and the body's one-leaf `bvh_aabb` (the broadphase reads the BVH, in the body's inertial
-frame, which is therefore pinned to the body origin). The pool boxes are exactly the terrain's boxes
-whose footprint overlaps the tile grown by `margin` (same centre, half sizes, friction, collision
+reset through the backend's `place_static_boxes` (envs/backend/base.py): each backend writes the
+per-simulation fields its collision detection reads (MuJoCo: body_pos, geom_size/aabb/rbound/rgba and
+the body's one-leaf BVH, stored in the body's inertial frame, which is therefore pinned to the body
+origin; MuJoCo Warp: the same geom fields and the static geoms' world poses). The pool boxes are
+exactly the terrain's boxes whose footprint overlaps the tile grown by `margin` (same centre, half sizes, friction, collision
 classes), so a robot on its course meets the same surfaces as in the global scene; unused slots are
 parked far below the ground. Beyond the margin a simulation has no ground (a robot that wanders that
 far falls and its episode ends); the height grid used for sensing stays global.
@@ -101,16 +102,12 @@ class CourseTerrainPhysics:
                           rgba=BOX_STYLE["floor"][0])
 
     def bind(self, backend) -> None:
-        """Resolve the pool's body, geom and BVH-node ids in the backend's model."""
+        """Resolve the pool's body ids in the backend's model (the backend checks they are static boxes)."""
         m = backend.model
         self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{POOL_BODY_PREFIX}_{k}")
                                   for k in range(self.size)])
         if (self.body_ids < 0).any():
             raise ValueError("the model has no course-box pool: build the scene with this CourseTerrainPhysics")
-        self.geom_ids = m.body_geomadr[self.body_ids]
-        if not (m.body_bvhnum[self.body_ids] == 1).all():
-            raise ValueError("every course-box body must hold exactly one BVH leaf (its one box)")
-        self.bvh_ids = m.body_bvhadr[self.body_ids]
         self.backend = backend
         self.tile = np.full((backend.num_envs, 2), -1)  # the tile each simulation's pool is on
 
@@ -121,26 +118,9 @@ class CourseTerrainPhysics:
         if not moved.any():
             return
         ids, rows, cols = ids[moved], rows[moved], cols[moved]
-        pos, half = self.pos[rows, cols], self.half[rows, cols]  # (n, K, 3)
-        self._write("body_pos", ids, self.body_ids, lambda v: v.__setitem__(Ellipsis, pos))
-        self._write("geom_size", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, half))
-        self._write("geom_rgba", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, self.rgba[rows, cols]))
-        self._write("geom_rbound", ids, self.geom_ids, lambda v: v.__setitem__(Ellipsis, np.linalg.norm(half, axis=2)))
-
-        def aabb(v):  # centre offset 0 in the body frame, then the half sizes
-            v[..., 0:3] = 0.0
-            v[..., 3:6] = half
-
-        self._write("geom_aabb", ids, self.geom_ids, aabb)
-        self._write("bvh_aabb", ids, self.bvh_ids, aabb)
+        self.backend.place_static_boxes(ids, self.body_ids, self.pos[rows, cols], self.half[rows, cols],
+                                        self.rgba[rows, cols])
         self.tile[ids, 0], self.tile[ids, 1] = rows, cols
-
-    def _write(self, name: str, ids: np.ndarray, cols: np.ndarray, fill) -> None:
-        values = np.array(self.backend.model_field(name)[ids])
-        part = values[:, cols]
-        fill(part)
-        values[:, cols] = part
-        self.backend.set_model_field(name, values, ids)
 
 
 def terrain_physics(terrain, mode: str, margin: float):
