@@ -11,7 +11,7 @@ from envs.backend import MujocoBatchBackend
 from envs.scene import build_scene
 from envs.sim_config import SimCfg
 from envs.terrain import Terrain, TerrainCfg
-from envs.terrain.course_boxes import CourseTerrainPhysics, boxes_near_tiles, terrain_physics
+from envs.terrain.course_boxes import PARK_Z, CourseTerrainPhysics, boxes_near_tiles, terrain_physics
 
 TERRAIN = TerrainCfg(num_rows=2, num_cols=3, terrain_proportions={"gap": 1 / 3, "hurdle": 1 / 3, "obstacle": 1 / 3},
                      max_init_level=1)
@@ -119,3 +119,46 @@ def test_same_state_same_course_gives_the_same_contacts(g1, terrain):
     glob.step(4)
     course.step(4)
     np.testing.assert_allclose(course.qpos, glob.qpos, atol=1e-6)
+
+
+def test_placing_boxes_needs_no_constants_recomputation(g1, terrain):
+    """place_static_boxes skips mj_setConst: the derived constants equal those of writing the same fields
+    with set_model_field, which recomputes them (body_pos and geom_size are mj_setConst inputs)."""
+    n = 3
+    fast_phys, slow_phys = (terrain_physics(terrain, "course", 1.0) for _ in range(2))
+    fast, slow = _backend(g1, fast_phys, n), _backend(g1, slow_phys, n)
+    slow_phys.bind(slow)
+    rows, cols = np.array([0, 1, 1]), np.array([2, 0, 1])
+    fast_phys.place(np.arange(n), rows, cols)
+    k, geoms = fast_phys.body_ids, slow.model.body_geomadr[fast_phys.body_ids]
+    half = slow_phys.half[rows, cols]
+    aabb = np.concatenate([np.zeros_like(half), half], axis=2)
+    for name, idx, value in (("body_pos", k, slow_phys.pos[rows, cols]), ("geom_size", geoms, half),
+                             ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb),
+                             ("bvh_aabb", slow.model.body_bvhadr[k], aabb), ("geom_rgba", geoms, slow_phys.rgba[rows, cols])):
+        values = np.array(slow.model_field(name))
+        values[:, idx] = value
+        slow.set_model_field(name, values)
+    for s in range(n):
+        a, b = fast.get_model(s), slow.get_model(s)
+        for name in ("body_pos", "geom_size", "geom_aabb", "geom_rbound", "bvh_aabb", "geom_rgba", "body_subtreemass",
+                     "body_invweight0", "dof_invweight0", "actuator_acc0", "cam_pos0", "cam_poscom0", "light_pos0"):
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    # the boxes did move: sim 0's pool is on tile (0, 2), not parked
+    assert (fast.model_field("body_pos")[0, k[:3], 2] > PARK_Z + 1).all()
+
+
+def test_place_static_boxes_rejects_bodies_and_values_it_cannot_place(g1, terrain):
+    phys = terrain_physics(terrain, "course", 1.0)
+    be = _backend(g1, phys, 2)
+    k = phys.body_ids[:2]
+    pos, half, rgba = np.zeros((2, 2, 3)), np.full((2, 2, 3), 0.1), np.ones((2, 2, 4))
+    base = mujoco.mj_name2id(be.model, mujoco.mjtObj.mjOBJ_BODY, g1.base_body)
+    with pytest.raises(ValueError, match=f"body '{g1.base_body}' .* is not a static box"):
+        be.place_static_boxes(np.arange(2), np.array([k[0], base]), pos, half, rgba)
+    with pytest.raises(ValueError, match=r"half must have shape \(2, 2, 3\), got \(2, 3\)"):
+        be.place_static_boxes(np.arange(2), k, pos, half[:, 0], rgba)
+    with pytest.raises(ValueError, match="half sizes must be > 0"):
+        be.place_static_boxes(np.arange(2), k, pos, -half, rgba)
+    with pytest.raises(ValueError, match="simulation id 5 out of range"):
+        be.place_static_boxes(np.array([0, 5]), k, pos, half, rgba)
