@@ -5,6 +5,13 @@ one after it are wrapped to [-pi, pi], so nothing assumes that courses run along
 reached once the robot has stayed within `goal_radius` of it for `goal_hold_s` in a row; the course is
 complete once the last goal is reached (`goal_idx == num_goals`), which the environment ends as a
 success.
+
+Every goal is reachable in time for every command drawn: each robot's episode lasts
+`episode_time_s` = max(EnvCfg.episode_length_s, episode_time_slack * course length / v_c + the goals' hold
+times), the course length measured from the spawn point through all goals. (With the paper's fixed 20 s and
+v_c ~ U[0, 1], a perfect tracker reached the 8th goal, 16 m away, only for v_c >= 0.79.) The curriculum
+judges a robot on the goals the command allowed in that time (`completion`), as Extreme Parkour compares the
+distance walked with the commanded distance.
 """
 from __future__ import annotations
 
@@ -18,8 +25,9 @@ import torch
 class CommandsCfg:
     """Goal-reaching command settings (values: cfg/env/base.yaml)."""
 
-    # Forward speed command v_c range in m/s (the paper's table: [0, 1]); sampled uniformly at reset.
-    lin_vel_range: tuple[float, float] = (0.0, 1.0)
+    # Forward speed command v_c range in m/s, sampled uniformly at reset. The paper's table gives [0, 1];
+    # v_c -> 0 can never finish a course, so the low end is 0.5 (cfg/env/base.yaml says why).
+    lin_vel_range: tuple[float, float] = (0.5, 1.0)
     # Yaw-rate command range in rad/s (the paper's table); kept for policies that use a yaw command,
     # the goal-reaching command c_t itself carries heading errors, not a yaw rate.
     yaw_rate_range: tuple[float, float] = (-0.5, 0.5)
@@ -29,11 +37,21 @@ class CommandsCfg:
     goal_hold_s: float = 0.1
     # Resample v_c every this many seconds; 0 keeps one speed per episode.
     resampling_time_s: float = 0.0
+    # Each episode lasts at least slack * course length / v_c (+ the hold times): time to reach every goal
+    # at the commanded speed with 25 % to spare (turns, obstacles). 0 = every episode lasts episode_length_s.
+    episode_time_slack: float = 1.25
 
     def __post_init__(self) -> None:
         lo, hi = self.lin_vel_range
         if not (0.0 <= lo <= hi):
             raise ValueError(f"commands.lin_vel_range must satisfy 0 <= low <= high, got {self.lin_vel_range}")
+        if self.episode_time_slack < 0.0:
+            raise ValueError(f"commands.episode_time_slack must be >= 0 (0 = fixed episode length), "
+                             f"got {self.episode_time_slack}")
+        if self.episode_time_slack > 0.0 and lo <= 0.0:
+            raise ValueError(f"commands.lin_vel_range low end must be > 0 when episode_time_slack > 0 "
+                             f"(v_c = 0 never reaches a goal), got {self.lin_vel_range}; set a positive low "
+                             f"end or episode_time_slack: 0")
         if self.yaw_rate_range[0] > self.yaw_rate_range[1]:
             raise ValueError(f"commands.yaw_rate_range must be (low, high), got {self.yaw_rate_range}")
         if self.goal_radius <= 0.0:
@@ -77,17 +95,51 @@ class GoalCommands:
         self.command = torch.zeros(num_envs, 3, device=self.device)  # [dyaw1, dyaw2, v_c]
         self.target_dir = torch.zeros(num_envs, 2, device=self.device)  # unit vector to the current goal
         self._steps_since_resample = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        # distance along the course from the start to each goal (spawn -> g0 -> g1 ...), m
+        self.course_dist = torch.zeros(num_envs, num_goals, device=self.device)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, env_ids: torch.Tensor, goals_xy: torch.Tensor) -> None:
-        """Give robots `env_ids` the course `goals_xy` (n, num_goals, 2) and a fresh speed command."""
+    def reset(self, env_ids: torch.Tensor, goals_xy: torch.Tensor, start_xy: torch.Tensor | None = None) -> None:
+        """Give robots `env_ids` the course `goals_xy` (n, num_goals, 2), starting at `start_xy` (n, 2)
+        (default: the first goal), and a fresh speed command."""
         if goals_xy.shape != (len(env_ids), self.num_goals, 2):
             raise ValueError(f"goals_xy must be ({len(env_ids)}, {self.num_goals}, 2), got {tuple(goals_xy.shape)}")
-        self.goals[env_ids] = goals_xy.to(self.device, torch.float32)
+        goals_xy = goals_xy.to(self.device, torch.float32)
+        start = goals_xy[:, 0] if start_xy is None else start_xy.to(self.device, torch.float32).reshape(-1, 2)
+        legs = torch.linalg.vector_norm(torch.diff(torch.cat([start[:, None], goals_xy], dim=1), dim=1), dim=-1)
+        self.course_dist[env_ids] = torch.cumsum(legs, dim=1)
+        self.goals[env_ids] = goals_xy
         self.goal_idx[env_ids] = 0
         self.hold_count[env_ids] = 0
         self._steps_since_resample[env_ids] = 0
         self.lin_vel[env_ids] = self._sample_speed(len(env_ids))
+
+    def slowest_command(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """(n,) the lowest v_c robots `env_ids` can get this episode: their own, or with resampling the
+        range's low end (a later draw may be slower)."""
+        if self.resample_steps:
+            return torch.full((len(env_ids),), float(self.cfg.lin_vel_range[0]), device=self.device)
+        return self.lin_vel[env_ids]
+
+    def episode_steps(self, env_ids: torch.Tensor, min_steps: int) -> torch.Tensor:
+        """(n,) long policy steps of the episodes just reset: at least `min_steps`, and long enough to walk
+        the whole course at the slowest command with `episode_time_slack` to spare plus every goal's hold."""
+        slack = self.cfg.episode_time_slack
+        base = torch.full((len(env_ids),), int(min_steps), dtype=torch.long, device=self.device)
+        if slack == 0.0:
+            return base
+        walk_s = slack * self.course_dist[env_ids, -1] / self.slowest_command(env_ids)
+        needed = torch.ceil(walk_s / self.dt - 1e-6).long() + self.hold_steps * self.num_goals
+        return torch.maximum(base, needed)
+
+    def completion(self, env_ids: torch.Tensor, elapsed_limit_steps: torch.Tensor) -> torch.Tensor:
+        """(n,) goals reached / goals the command allowed in an episode of `elapsed_limit_steps` (its
+        time limit): the goals whose course distance plus holds fit into limit * v_c (at least one goal)."""
+        time_s = elapsed_limit_steps.float() * self.dt
+        reach = self.slowest_command(env_ids)[:, None] * (
+            time_s[:, None] - self.hold_steps * self.dt * torch.arange(1, self.num_goals + 1, device=self.device))
+        allowed = (self.course_dist[env_ids] <= reach + 1e-4).sum(dim=1).clamp(min=1)
+        return (self.goal_idx[env_ids].float() / allowed.float()).clamp(max=1.0)
 
     def _sample_speed(self, n: int) -> torch.Tensor:
         lo, hi = self.cfg.lin_vel_range

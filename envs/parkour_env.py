@@ -6,7 +6,9 @@ ctrl, `decimation` physics substeps, read the state as torch tensors, update the
 compute rewards and terminations, log, reset the robots that are done, build the observations.
 
 Done = failure (fall, roll/pitch, gap, unstable simulation) | time-out | course complete (success).
-Time-outs are reported in `extras["time_outs"]` for bootstrapping; successes are counted separately.
+`extras["time_outs"]` holds time-outs AND successes (both bootstrapped by rsl-rl's PPO, as Extreme
+Parkour does: finishing must not forfeit gamma * V(s) as a fall does); `extras["success"]` tells them
+apart. Each robot's time limit is scaled to its command (`episode_limit`, envs/commands.py).
 `extras["next_base_lin_vel"]` is every robot's base-frame linear velocity after this step's physics,
 taken before any reset: the velocity-estimator target.
 
@@ -165,6 +167,11 @@ class ParkourEnv(VecEnv):
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
         self.spawn_table = torch.tensor(self.terrain.spawn_points, dtype=torch.float32, device=dev)
         self.floor_z = torch.zeros(n, device=dev)
+        # per-robot time limit in policy steps, scaled to each episode's command (envs/commands.py);
+        # max_episode_length is the longest any course and command can get
+        self._min_episode_steps = self.max_episode_length
+        self.episode_limit = torch.full((n,), self.max_episode_length, dtype=torch.long, device=dev)
+        self.max_episode_length = self._longest_episode()
         self.curriculum_enabled = cfg.curriculum
         self.eval_tiles: tuple[torch.Tensor, torch.Tensor] | None = None
         self.sim_failures = 0  # unstable simulations reset so far
@@ -174,6 +181,17 @@ class ParkourEnv(VecEnv):
         self.extras: dict = {}
         self._first_reset = True
         self.reset()
+
+    def _longest_episode(self) -> int:
+        """Policy steps of the longest episode: the longest course at the slowest command."""
+        c = self.cfg.commands
+        if c.episode_time_slack == 0.0:
+            return self._min_episode_steps
+        start = self.spawn_table[..., :2].reshape(-1, 1, 2)
+        goals = self.goals_table.reshape(-1, self.goals_table.shape[-2], 2)
+        length = torch.linalg.vector_norm(torch.diff(torch.cat([start, goals], dim=1), dim=1), dim=-1).sum(1).max()
+        walk_steps = math.ceil(c.episode_time_slack * float(length) / c.lin_vel_range[0] / self.dt - 1e-6)
+        return max(self._min_episode_steps, walk_steps + self.commands.hold_steps * self.commands.num_goals)
 
     # ------------------------------------------------------------------ model bookkeeping
     def _resolve_model_ids(self) -> None:
@@ -435,7 +453,7 @@ class ParkourEnv(VecEnv):
                               floor_z=self.floor_z), self.cfg.termination)
         fails = fails | failed
         success = self.commands.course_complete() & ~fails
-        timeouts = time_out(self.episode_length_buf, self.max_episode_length) & ~fails & ~success
+        timeouts = time_out(self.episode_length_buf, self.episode_limit) & ~fails & ~success
         dones = fails | success | timeouts
 
         collided = (torch.linalg.vector_norm(self.contact_forces, dim=-1) > self.cfg.rewards.collision_force_threshold)
@@ -443,7 +461,9 @@ class ParkourEnv(VecEnv):
         self.metrics.step(rewards, collided, torch.linalg.vector_norm(self.base_lin_vel_world[:, :2], dim=1), reached)
 
         self.extras = {
-            "time_outs": timeouts,
+            # a finished course is bootstrapped like a time-out (Extreme Parkour): the episode stops
+            # because the course ran out, not because the robot failed, so it keeps gamma * V(s)
+            "time_outs": timeouts | success,
             "next_base_lin_vel": self.base_lin_vel.clone(),  # before any reset: the estimator target
             "terminations": parts,  # {fall, roll, pitch, gap}: (N,) bool, which failure ended an episode
             "success": success,
@@ -490,8 +510,9 @@ class ParkourEnv(VecEnv):
             # (env.reset() after an auto-reset, as gymnasium's loop does) has reached 0 goals by
             # construction and would otherwise move every robot one row down again
             ran = ids[self.episode_length_buf[ids] > 0]
-            self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], self.commands.goals_fraction()[ran],
-                                                 self.cfg.terrain, self.generator)
+            # judged on the goals the command allowed in the episode's time (envs/commands.py)
+            completion = self.commands.completion(ran, self.episode_limit[ran])
+            self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], completion, self.cfg.terrain, self.generator)
         rows, cols = self.terrain_rows[ids], self.terrain_cols[ids]
         goals = self.goals_table[rows, cols]  # (n, G, 2)
         spawn = self.spawn_table[rows, cols]  # (n, 3)
@@ -502,7 +523,8 @@ class ParkourEnv(VecEnv):
         self._ctrl[ids_np] = self._default_np
         self.floor_z[ids] = spawn[:, 2]
         self.obstacles.clear(ids)
-        self.commands.reset(ids, goals)
+        self.commands.reset(ids, goals, torch.from_numpy(qpos[:, :2]).to(self.device, torch.float32))
+        self.episode_limit[ids] = self.commands.episode_steps(ids, self._min_episode_steps)
         self.perception.reset(ids)
         self.air_time.reset(ids)
         self.actions[ids] = 0.0

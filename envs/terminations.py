@@ -88,8 +88,8 @@ def compute_failures(s: TerminationInputs, cfg: TerminationCfg) -> tuple[torch.T
     return any_failure, parts
 
 
-def time_out(episode_length: torch.Tensor, max_episode_length: int) -> torch.Tensor:
-    """Episode reached its length limit (bootstrapped, not a failure)."""
+def time_out(episode_length: torch.Tensor, max_episode_length: int | torch.Tensor) -> torch.Tensor:
+    """Episode reached its length limit, one for all or (N,) per robot (bootstrapped, not a failure)."""
     return episode_length >= max_episode_length
 
 

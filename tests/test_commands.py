@@ -108,3 +108,44 @@ def test_speed_command_in_range_and_resampled_on_schedule():
     cmds.update(torch.zeros(64, 2), torch.zeros(64))
     assert not torch.equal(cmds.lin_vel, first)
     assert torch.equal(cmds.command[:, 2], cmds.lin_vel)
+
+
+def _straight_course(cmds, ids, spacing=2.0):
+    """Goals every `spacing` m along +x from a start at the origin."""
+    n = len(ids)
+    goals = torch.stack([torch.arange(1, cmds.num_goals + 1, dtype=torch.float32) * spacing,
+                         torch.zeros(cmds.num_goals)], dim=-1).expand(n, -1, -1)
+    cmds.reset(ids, goals, torch.zeros(n, 2))
+
+
+def test_episode_is_long_enough_to_walk_the_whole_course_at_the_command():
+    # 8 goals 2 m apart: 16 m; at 0.5 m/s with 25 % slack 40 s = 2000 steps, plus 8 holds of 5 steps
+    cmds = make(num_envs=2, lin_vel_range=(0.5, 0.5), episode_time_slack=1.25)
+    _straight_course(cmds, torch.tensor([0, 1]))
+    assert cmds.course_dist[0].tolist() == pytest.approx([2.0 * k for k in range(1, 9)])
+    assert cmds.episode_steps(torch.tensor([0, 1]), min_steps=1000).tolist() == [2040, 2040]
+    # a fast command keeps the configured minimum length
+    fast = make(lin_vel_range=(1.0, 1.0), episode_time_slack=1.0)
+    _straight_course(fast, torch.tensor([0]))
+    assert fast.episode_steps(torch.tensor([0]), min_steps=1000).tolist() == [1000]  # 800 + 40 < 1000
+    fixed = make(lin_vel_range=(0.5, 0.5), episode_time_slack=0.0)
+    _straight_course(fixed, torch.tensor([0]))
+    assert fixed.episode_steps(torch.tensor([0]), min_steps=1000).tolist() == [1000]
+
+
+def test_completion_counts_only_the_goals_the_command_allowed():
+    # fixed 20 s at 0.5 m/s: goal k (2k m away, k holds of 0.1 s) fits when 2k <= 0.5 (20 - 0.1 k): k <= 4
+    cmds = make(num_envs=2, lin_vel_range=(0.5, 0.5), episode_time_slack=0.0)
+    ids = torch.tensor([0, 1])
+    _straight_course(cmds, ids)
+    cmds.goal_idx[:] = torch.tensor([4, 2])
+    limit = torch.tensor([1000, 1000])
+    assert cmds.completion(ids, limit).tolist() == pytest.approx([1.0, 0.5])
+    # with the time for the whole course, completion is the fraction of all goals
+    assert cmds.completion(ids, torch.tensor([2040, 2040])).tolist() == pytest.approx([0.5, 0.25])
+
+
+def test_zero_speed_command_cannot_be_combined_with_command_scaled_episodes():
+    with pytest.raises(ValueError, match="lin_vel_range low end must be > 0"):
+        CommandsCfg(lin_vel_range=(0.0, 1.0), episode_time_slack=1.25)
+    CommandsCfg(lin_vel_range=(0.0, 1.0), episode_time_slack=0.0)  # fixed-length episodes allow v_c = 0

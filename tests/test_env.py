@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import robots
+from envs.commands import CommandsCfg
 from envs.config import EnvCfg, LateObstacleCfg, load_env_cfg
 from envs.observations import ObservationsCfg, ProprioNoiseCfg
 from envs.perception.config import PerceptionCfg
@@ -22,6 +23,7 @@ G1_ACTIONS = 20
 P = 3 + 3 * G1_ACTIONS + 6  # c_t, q - q0, qd, a_{t-1}, omega, g
 ACTOR_POINTS = 25 * 15  # forward -0.35..0.85, lateral -0.35..0.35 at 0.05 m
 CRITIC_POINTS = 33 * 21  # forward -0.4..1.2, lateral -0.5..0.5 at 0.05 m
+FIXED_LENGTH = CommandsCfg(episode_time_slack=0.0)  # every episode lasts episode_length_s
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +63,8 @@ def test_observation_groups_shapes_and_dims(g1):
     assert env.num_obs == P + ACTOR_POINTS  # actor_groups [proprio, heightmap]
     assert env.num_privileged_obs == P + 3 + CRITIC_POINTS
     assert env.num_actions == G1_ACTIONS
-    assert env.max_episode_length == 1000  # 20 s at 50 Hz
+    # the longest episode: a 16 m course at v_c = 0.5 m/s with 25 % slack (2000 steps) + 8 holds of 5 steps
+    assert env.max_episode_length == 2040
     obs, rew, dones, extras = env.step(zeros(env))
     assert rew.shape == (3,) and dones.shape == (3,)
     assert extras["time_outs"].shape == (3,) and extras["next_base_lin_vel"].shape == (3, 3)
@@ -180,7 +183,8 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
         if step < 4:
             assert not dones[0]
     assert dones.tolist() == [1, 0]
-    assert extras["success"][0] and not extras["time_outs"][0]
+    # bootstrapped like a time-out (rsl-rl's PPO adds gamma * V on time_outs), still told apart by "success"
+    assert extras["success"][0] and extras["time_outs"][0]
     assert not any(bool(m[0]) for m in extras["terminations"].values())
     ep = extras["episode_metrics"]
     assert ep["success"].tolist() == [True] and ep["fell"].tolist() == [False]
@@ -192,8 +196,22 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     assert records["success"].tolist() == [True] and records["env_id"].tolist() == [0]
 
 
+def test_every_command_drawn_leaves_time_to_reach_the_last_goal(g1):
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=16, seed=3)
+    rows, cols = env.terrain_rows, env.terrain_cols
+    start = env.base_pos[:, :2]  # spawn (with its noise), before any step
+    path = torch.cat([start[:, None], env.goals_table[rows, cols]], dim=1)
+    length = torch.linalg.vector_norm(path[:, 1:] - path[:, :-1], dim=-1).sum(dim=1)
+    v_c = env.commands.lin_vel
+    assert float(v_c.min()) < 0.79  # a command the fixed 20 s episode could not finish
+    walk_time = env.episode_limit.float() * env.dt - 8 * 0.1  # minus the goals' holds
+    assert bool((v_c * walk_time >= 1.25 * length - 1e-3).all())
+    assert int(env.episode_limit.max()) <= env.max_episode_length
+
+
 def test_time_out_is_reported_for_bootstrapping(g1):
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=2, seed=0)  # 5 steps
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH),
+                     g1, num_envs=2, seed=0)  # 5 steps
     for step in range(5):
         _, _, dones, extras = env.step(zeros(env))
     assert dones.tolist() == [1, 1]
@@ -334,7 +352,7 @@ def test_stock_rsl_rl_runner_trains_two_iterations(g1, tmp_path):
 
 
 def test_next_base_lin_vel_is_the_pre_reset_velocity(g1):
-    short = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=2, seed=4)  # time-out after 5 steps
+    short = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=2, seed=4)  # time-out after 5 steps
     long = ParkourEnv(quiet_cfg(), g1, num_envs=2, seed=4)
     action = 0.4 * torch.ones(2, short.num_actions)
     for _ in range(5):
@@ -346,7 +364,7 @@ def test_next_base_lin_vel_is_the_pre_reset_velocity(g1):
 
 
 def test_curriculum_moves_robots_that_reach_no_goal_down(g1):
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=8, seed=0)
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=8, seed=0)
     assert set(env.terrain_rows.tolist()) == {0, 1}  # initial rows drawn from [0, max_init_level = 1]
     for _ in range(5):
         env.step(zeros(env))
@@ -369,7 +387,7 @@ def test_a_reset_of_a_fresh_episode_does_not_move_the_curriculum(g1):
 
 
 def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=3, seed=0)
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=3, seed=0)
     env.set_eval_mode(level=1.0, terrain_type="hurdle")
     hurdle_col = env.terrain.col_types.index("hurdle")
     for _ in range(10):  # two time-outs per robot; no curriculum move
@@ -384,7 +402,7 @@ def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
 def test_eval_episodes_start_counting_at_the_eval_reset(g1):
     # 3 training steps, then evaluation: the first recorded episode is the 5 steps (0.1 s at 50 Hz)
     # after set_eval_mode's reset, not 3 + 5 steps carried over from the interrupted training episode
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1), g1, num_envs=2, seed=0)
+    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=2, seed=0)
     for _ in range(3):
         env.step(zeros(env))
     env.set_eval_mode(level=1.0, terrain_type="flat")

@@ -196,3 +196,23 @@ def test_evaluation_env_has_no_training_noise_on_the_proprioception():
     assert env_cfg.observations.noise.enabled is False
     assert env_cfg.observations.noise.dof_vel == 1.5 and env_cfg.perception.mode == "eval"
     assert trained["observations"]["noise"]["enabled"] is True  # the checkpoint's configuration is left as it is
+
+
+def test_evaluation_runs_without_pushes_at_the_fixed_documented_command():
+    # training pushes every 8 s and draws v_c from [0.5, 1.0]; the evaluation env does neither
+    from envs.config import EnvCfg
+    from envs.parkour_env import ParkourEnv
+    from robots.configclass import to_dict
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    trained = to_dict(EnvCfg())
+    assert trained["domain_rand"]["push_robots"] is True
+    env_cfg = eval_env_cfg({"env": trained}, EvalCfg())
+    assert env_cfg.domain_rand.push_robots is False
+    assert env_cfg.domain_rand.randomize_friction == EnvCfg().domain_rand.randomize_friction  # DR kept
+    import robots
+    env = ParkourEnv(env_cfg, robots.load("g1"), num_envs=3, seed=1)
+    assert env.commands.lin_vel.tolist() == pytest.approx([0.75] * 3)
+    assert env.domain_rand.maybe_push(env.domain_rand.push_interval_steps) is None
+    assert trained["domain_rand"]["push_robots"] is True  # the checkpoint's configuration is left as it is

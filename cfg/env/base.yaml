@@ -4,7 +4,8 @@
 #   perception        -> envs/perception/config.py             cfg/terrain/<name>.yaml into `terrain`)
 #   rewards (params)  -> envs/rewards/params.py  reward WEIGHTS live with the robot (cfg/robot/<name>.yaml)
 
-episode_length_s: 20.0      # s per episode (Extreme Parkour); 1000 policy steps at 50 Hz, enough for a 16 m course
+episode_length_s: 20.0      # s, the SHORTEST episode (Extreme Parkour's length); each robot's episode is stretched
+                            # to its command so that every goal is reachable (commands.episode_time_slack)
 heightmap_enabled: true     # compute the actor's perceived heightmap; the blind policy sets false (and drops
                             # "heightmap" from observations.actor_groups)
 curriculum: true            # legged_gym rows curriculum from the fraction of goals reached (off in evaluation)
@@ -24,11 +25,20 @@ heightmap:                  # robot-centric, yaw-aligned sample grids (envs/sens
     spacing: 0.05
 
 commands:
-  lin_vel_range: [0.0, 1.0] # m/s, v_c drawn uniformly at reset (the paper's table)
+  # m/s, v_c drawn uniformly at reset. The paper's table says [0, 1]; a command near 0 never finishes a
+  # 16 m course (v_c = 0.1 would need a 200 s episode), so the low end is 0.5: the training range
+  # [0.5, 1.0] is centred on 0.75 m/s, the evaluation command (cfg/eval/*.yaml), just above the paper's
+  # reported average velocity of VB-Com, 0.71 m/s, which includes the slow-downs at obstacles.
+  lin_vel_range: [0.5, 1.0]
   yaw_rate_range: [-0.5, 0.5]  # rad/s, the paper's table (only for policies that use a yaw-rate command)
   goal_radius: 0.2          # m, a goal is reached within this distance (Extreme Parkour) ...
   goal_hold_s: 0.1          # s ... held this long (5 policy steps)
   resampling_time_s: 0.0    # 0: one v_c per episode
+  # Each episode lasts max(episode_length_s, slack * course length / v_c + 8 x 0.1 s of goal holds): the
+  # whole course is reachable at the commanded speed with 25 % to spare for turns and obstacles (16 m at
+  # 0.5 m/s: 40.8 s; at 1 m/s: 20.8 s). Time-outs are bootstrapped, so the longer episodes do not change
+  # the value scale. The curriculum compares goals reached with the goals this time allowed. 0: fixed length.
+  episode_time_slack: 1.25
 
 observations:
   history_length: 10        # H frames of proprio_history, oldest first, newest last (SPEC default)

@@ -7,7 +7,9 @@ terrains: [gap, hurdle, obstacle]        # valid: gap, hurdle, obstacle, flat
 repeats: 3                               # mean +- std over these
 episodes: 10                             # one batch per setting: num_envs = episodes
 terrain_level: 1.0                       # maximum curriculum level (TL = 1)
-max_episode_s: null                      # null = the checkpoint env's episode length (20 s)
+max_episode_s: null                      # s, a fixed length; null = as in training (>= 20 s, stretched to the command)
+command_lin_vel: 0.75                    # m/s, every episode's v_c: just above the paper's 0.71 m/s average velocity
+                                         # (evaluation runs without pushes; DR, spawn noise stay: vbcom/evaluation/runner.py)
 seed: 0                                  # repeat r uses env seed seed*1000 + r, shared by all methods
 ablation: none                           # none | alpha | period
 alphas: [2.0, 0.5, 0.1, null]            # alpha ablation (Table III); null = without G_th

@@ -32,7 +32,10 @@ class EvalCfg:
     repeats: int = 3  # independent repetitions (seeds) of every setting: mean +- std over these
     episodes: int = 10  # episodes per setting, run as one batch (num_envs = episodes)
     terrain_level: float = 1.0  # normalised terrain level of the evaluation courses (the paper: maximum)
-    max_episode_s: Optional[float] = None  # s; null = the checkpoint env's episode_length_s
+    max_episode_s: Optional[float] = None  # s, a fixed episode length; null = as in training (stretched to v_c)
+    # m/s, the speed command v_c of every evaluation episode (training draws it from a range): 0.75, just
+    # above the paper's reported average velocity of VB-Com (0.71 m/s), which includes slow-downs
+    command_lin_vel: float = 0.75
     seed: int = 0  # repeat r of every setting uses env seed `seed * 1000 + r`: the same courses for every method
     ablation: str = "none"  # none | alpha (alphas below) | period (VB-Com pairs given to play.py --variant)
     alphas: list[Optional[float]] = field(default_factory=lambda: [2.0, 0.5, 0.1, None])  # null = no threshold
@@ -56,6 +59,8 @@ class EvalCfg:
                 raise ValueError(f"noise level {lv} is outside [0, 1]; valid levels are 0.0 .. 1.0")
         if not 0.0 <= self.terrain_level <= 1.0:
             raise ValueError(f"terrain_level {self.terrain_level} is outside [0, 1]")
+        if not self.command_lin_vel > 0.0:
+            raise ValueError(f"command_lin_vel {self.command_lin_vel} must be > 0 m/s (0 never reaches a goal)")
         if self.repeats < 1 or self.episodes < 1:
             raise ValueError(f"repeats and episodes must be >= 1, got {self.repeats}, {self.episodes}")
         if not (self.methods and self.noises and self.levels and self.terrains):

@@ -26,8 +26,16 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum,
     no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the
     only deficiency evaluated is the perception noise of the setting), the actor heightmap on (the
-    composite needs it), the protocol's episode length."""
+    composite needs it), the protocol's episode length, one fixed speed command (`command_lin_vel`) and
+    no pushes (the paper's tables are read without external disturbances).
+
+    What stays randomised, from the repeat's seed: the startup domain randomisation (friction, added mass,
+    CoM offset), motor strength at each reset when configured, the spawn noise (init_state) and the
+    perception delay/noise of the setting."""
     env = copy.deepcopy(train_cfg["env"])
+    env["domain_rand"] = {**env.get("domain_rand", {}), "push_robots": False}
+    env["commands"] = {**env.get("commands", {}),
+                       "lin_vel_range": [float(eval_cfg.command_lin_vel)] * 2, "resampling_time_s": 0.0}
     env["perception"] = {**env.get("perception", {}), "mode": "eval", "eval_noise": "gaussian", "eval_level": 0.0}
     observations = env.setdefault("observations", {})
     observations["noise"] = {**observations.get("noise", {}), "enabled": False}
@@ -36,8 +44,9 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     groups = env.setdefault("observations", {}).setdefault("actor_groups", ["proprio", "heightmap"])
     if "heightmap" not in groups:
         env["observations"]["actor_groups"] = list(groups) + ["heightmap"]
-    if eval_cfg.max_episode_s is not None:
+    if eval_cfg.max_episode_s is not None:  # a fixed length: no stretching to the command
         env["episode_length_s"] = float(eval_cfg.max_episode_s)
+        env["commands"]["episode_time_slack"] = 0.0
     return from_dict(EnvCfg, env, "evaluation env (checkpoint config)")
 
 
