@@ -573,7 +573,8 @@ class ParkourEnv(VecEnv):
         """Observation groups of the current state; `commands_current`: c_t is already up to date."""
         actor, critic = self._heightmaps()
         if actor is not None:
-            actor = self.perception.apply(actor, self.terrain_levels)
+            # the floor in the map's frame: what the 'zero' noise (sensor off) shows
+            actor = self.perception.apply(actor, self.terrain_levels, floor=self.floor_z - self.base_pos[:, 2])
         command = self.commands.command if commands_current else \
             self.commands.compute(self.base_pos[:, :2], self.base_yaw)
         return self.obs_builder.build(

@@ -117,3 +117,26 @@ def test_bad_inputs_are_rejected_with_the_reason():
         grid.sample(torch.zeros(4, 3))
     with pytest.raises(ValueError, match=r"base_pos must be \(N, 3\)"):
         _actor_scanner().scan(grid, torch.zeros(2, 2), torch.zeros(2))
+
+
+def test_zero_noise_in_the_env_reads_the_flat_floor_not_a_wall():
+    # standing on flat ground the clean map and the sensor-off map must agree: both are the floor
+    import dataclasses
+
+    import robots
+    from envs.config import EnvCfg
+    from envs.parkour_env import ParkourEnv
+    from envs.perception.config import PerceptionCfg
+    from envs.terrain.config import TerrainCfg
+
+    def env_with(perception):
+        cfg = dataclasses.replace(EnvCfg(terrain=TerrainCfg(num_rows=2, num_cols=4, max_init_level=1)),
+                                  perception=perception)
+        env = ParkourEnv(cfg, robots.load("g1"), num_envs=2, seed=0)
+        env.set_eval_mode(level=0.0, terrain_type="flat")
+        return env
+
+    clean = env_with(PerceptionCfg(mode="none")).get_observations()["heightmap"]
+    off = env_with(PerceptionCfg(mode="eval", eval_noise="zero", eval_level=1.0)).get_observations()["heightmap"]
+    assert float(clean.max()) < -0.6  # flat ground ~0.75 m below the pelvis
+    assert torch.allclose(off, clean, atol=1e-4)

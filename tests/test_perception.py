@@ -16,7 +16,7 @@ def _maps(n=64, seed=0):
 @pytest.mark.parametrize("name", sorted(NOISES))
 def test_level_zero_leaves_map_unchanged(name):
     h = _maps()
-    out = NOISES[name](h, 0.0, (NX, NY), torch.Generator().manual_seed(1), scale=1.0)
+    out = NOISES[name](h, 0.0, (NX, NY), torch.Generator().manual_seed(1), scale=1.0, floor=torch.full((64,), -0.7))
     assert torch.equal(out, h)
 
 
@@ -62,9 +62,14 @@ def test_floating_offsets_whole_map_by_level_times_scale():
     assert torch.allclose((half - h)[:, 0], torch.tensor([0.15, -0.15, 0.15, -0.15]))
 
 
-def test_zero_at_level_one_turns_the_sensor_off():
-    out = NOISES["zero"](_maps(), 1.0, (NX, NY), torch.Generator().manual_seed(5))
-    assert torch.equal(out, torch.zeros_like(out))
+def test_zero_at_level_one_shows_featureless_ground_at_the_floor():
+    # the map is terrain height - base height: the sensor off reads each robot's floor level everywhere
+    # (an all-zeros map would be terrain at pelvis height, a wall)
+    floor = torch.linspace(-0.8, -0.6, 64)
+    out = NOISES["zero"](_maps(), 1.0, (NX, NY), torch.Generator().manual_seed(5), floor=floor)
+    assert torch.equal(out, floor.unsqueeze(1).expand(64, NX * NY))
+    with pytest.raises(ValueError, match="needs floor"):
+        NOISES["zero"](_maps(), 1.0, (NX, NY), None)
 
 
 def test_per_robot_levels():
@@ -103,7 +108,8 @@ def test_training_mode_adds_ten_percent_gaussian():
 
 def test_eval_mode_and_set_noise():
     p = Perception(PerceptionCfg(mode="eval", eval_noise="zero", eval_level=1.0), 4, (NX, NY), 0.02)
-    assert torch.equal(p.apply(_maps(n=4)), torch.zeros(4, NX * NY))
+    floor = torch.tensor([-0.7, -0.75, -0.8, -0.72])
+    assert torch.equal(p.apply(_maps(n=4), floor=floor), floor.unsqueeze(1).expand(4, NX * NY))
     p.set_noise("floating", 0.5)
     d = p.apply(_maps(n=4)) - _maps(n=4)
     assert torch.allclose(d.abs(), torch.full_like(d, 0.5))

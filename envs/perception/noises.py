@@ -1,10 +1,12 @@
-"""Registry of heightmap noises: small functions `fn(heights, level, shape, generator, *, scale, sign)`.
+"""Registry of heightmap noises: small functions `fn(heights, level, shape, generator, *, scale, sign, floor)`.
 
 `heights` is the perceived map `(N, nx*ny)`, x (forward) major: cell (ix, iy) is column `ix*ny + iy`, ix = 0
 the rearmost row, ix = nx-1 the farthest ahead; iy = 0 the rightmost column (-y), iy = ny-1 the leftmost.
 `level` is a float or a `(N,)` tensor in [0, 1] (per-robot levels for the curriculum); level 0 returns the
 map unchanged. `scale` (m) is the size at level 1; `sign` `(N,)` of +-1 is the floating direction (drawn
-from `generator` when None). Every function returns a new tensor and never edits its input.
+from `generator` when None). `floor` `(N,)` is the course's floor level in the map's frame (floor height
+minus base height, about -0.73 m for a standing G1): what a featureless world would read. Every function
+returns a new tensor and never edits its input.
 """
 from __future__ import annotations
 
@@ -42,14 +44,14 @@ def _replace_band(heights, band, scale, generator):
 
 
 @register("gaussian")
-def gaussian(heights, level, shape, generator=None, *, scale=1.0, sign=None):
+def gaussian(heights, level, shape, generator=None, *, scale=1.0, sign=None, floor=None):
     """Additive noise, std = level * scale (level 0.1 is the training noise)."""
     # (level * scale) * draw + heights, evaluated in place in the fresh draw
     return _randn(heights, generator).mul_(_per_robot(level, heights) * scale).add_(heights)
 
 
 @register("forward")
-def forward_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None):
+def forward_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None, floor=None):
     """The farthest round(level * nx) rows (a band growing from the front edge back toward the robot) become
     Gaussian noise: the perception range shrinks along the heading; level 1 is a map of pure noise."""
     nx, ny = shape
@@ -59,7 +61,7 @@ def forward_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None
 
 
 @register("lateral")
-def lateral_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None):
+def lateral_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None, floor=None):
     """The leftmost round(level * ny) columns (a band growing from the +y edge sideways) become Gaussian
     noise; level 1 is a map of pure noise."""
     nx, ny = shape
@@ -69,7 +71,7 @@ def lateral_shift(heights, level, shape, generator=None, *, scale=1.0, sign=None
 
 
 @register("floating")
-def floating(heights, level, shape, generator=None, *, scale=1.0, sign=None):
+def floating(heights, level, shape, generator=None, *, scale=1.0, sign=None, floor=None):
     """The whole map moves up (sign +1) or down (-1) by level * scale metres."""
     if sign is None:
         sign = torch.randint(0, 2, (heights.shape[0],), generator=generator, device=heights.device) * 2 - 1
@@ -78,7 +80,14 @@ def floating(heights, level, shape, generator=None, *, scale=1.0, sign=None):
 
 
 @register("zero")
-def zero(heights, level, shape, generator=None, *, scale=1.0, sign=None):
-    """Sensor off: each robot's map is all zeros with probability `level` at each step (1: always off)."""
+def zero(heights, level, shape, generator=None, *, scale=1.0, sign=None, floor=None):
+    """Sensor off: with probability `level` at each step (1: always off) a robot's map reads featureless
+    ground at the course's floor level `floor` (N,). The map holds terrain height minus base height, so an
+    all-zeros map would mean terrain at pelvis height all around, a wall, not a blank sensor; the paper's
+    zero heightmap (legged_gym's frame, where 0 is the nominal floor) means flat ground."""
+    if floor is None:
+        raise ValueError("the 'zero' noise needs floor (N,): the floor level in the map's frame "
+                         "(floor height - base height)")
     draw = torch.rand((heights.shape[0], 1), generator=generator, device=heights.device, dtype=heights.dtype)
-    return torch.where(draw < _per_robot(level, heights), torch.zeros_like(heights), heights)
+    blank = _per_robot(floor, heights).expand_as(heights)
+    return torch.where(draw < _per_robot(level, heights), blank, heights)

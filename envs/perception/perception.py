@@ -35,6 +35,7 @@ class Perception:
         self.noise_level = float(cfg.eval_level)
         self.sign = torch.ones(num_envs, device=self.device)  # floating direction per robot
         self.curriculum_choice = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        self._floor: torch.Tensor | None = None  # of the current apply() call
         self.reset()
 
     def set_noise(self, name: str, level: float) -> None:
@@ -58,17 +59,21 @@ class Perception:
         frac = ((terrain_level - c.curriculum_start) / (1.0 - c.curriculum_start)).clamp(0.0, 1.0)
         return c.curriculum_max_level * frac
 
-    def apply(self, clean: torch.Tensor, terrain_level: torch.Tensor | None = None) -> torch.Tensor:
-        """Perceived maps (N, nx*ny) from the clean ones; `terrain_level` (N,) in [0, 1] (mode noisy_curriculum)."""
+    def apply(self, clean: torch.Tensor, terrain_level: torch.Tensor | None = None,
+              floor: torch.Tensor | None = None) -> torch.Tensor:
+        """Perceived maps (N, nx*ny) from the clean ones; `terrain_level` (N,) in [0, 1] (mode noisy_curriculum);
+        `floor` (N,) the course's floor level in the map's frame (what the 'zero' noise shows, envs.perception.noises)."""
         expected = (self.num_envs, self.shape[0] * self.shape[1])
         if tuple(clean.shape) != expected:
             raise ValueError(f"heightmap shape {tuple(clean.shape)} does not match {expected} (num_envs, nx*ny)")
+        self._floor = floor
         return _MODES[self.cfg.mode](self, clean, terrain_level)
 
     # --- mode implementations -------------------------------------------------------------------------
     def _noise(self, name, heights, level):
         sign = self.sign if self.cfg.floating_sign == "per_episode" else None
-        return NOISES[name](heights, level, self.shape, self.generator, scale=self.cfg.noise_scale_m, sign=sign)
+        return NOISES[name](heights, level, self.shape, self.generator, scale=self.cfg.noise_scale_m, sign=sign,
+                            floor=self._floor)
 
     def _train(self, clean, terrain_level=None):
         return self._noise("gaussian", self.delay(clean), self.cfg.train_gaussian_level)
