@@ -468,7 +468,9 @@ class ParkourEnv(VecEnv):
             "terminations": parts,  # {fall, roll, pitch, gap}: (N,) bool, which failure ended an episode
             "success": success,
         }
-        log = {"/terrain_level": self.terrain_levels.mean()}
+        log = {"/terrain_level": self.terrain_levels.mean(),
+               # share of steps whose regularisation sum the reward clip floored (envs/rewards/params.py)
+               "/reward_clipped_share": self.reward_computer.last_clipped.float().mean()}
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if len(done_ids) > 0:
             ep = self.metrics.finish(

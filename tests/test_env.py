@@ -69,6 +69,8 @@ def test_observation_groups_shapes_and_dims(g1):
     assert rew.shape == (3,) and dones.shape == (3,)
     assert extras["time_outs"].shape == (3,) and extras["next_base_lin_vel"].shape == (3, 3)
     assert "/terrain_level" in extras["log"]
+    clipped = env.reward_computer.last_clipped.float().mean()
+    assert float(extras["log"]["/reward_clipped_share"]) == float(clipped)  # the share TensorBoard shows
 
 
 def test_history_is_oldest_first_newest_last(g1):

@@ -278,15 +278,46 @@ def test_compute_applies_weight_and_dt():
     torch.testing.assert_close(total2, total)
 
 
-def test_total_is_clipped_at_zero_unless_disabled():
+def test_regularisation_clip_keeps_the_task_terms_in_full():
+    # both robots: yaw on target (task +2 * 0.02 = 0.04) and v_z = 2 m/s (regularisation -1 * 0.02 * 4 = -0.08);
+    # robot 0 has one non-foot link in contact (-15 * 0.02 = -0.3), robot 1 all three (-0.9)
+    s = neutral_state()
+    forces = torch.zeros(N, B, 3)
+    forces[0, 1, 2] = 5.0
+    forces[1, [1, 2, 4], 2] = 5.0
+    _set(base_lin_vel=[[0.0, 0.0, 2.0]] * N, delta_yaw=[0.0] * N, contact_forces=forces)(s)
+    weights = {"tracking_yaw": 2.0, "collision": -15.0, "lin_vel_z": -1.0}
+    computer = RewardComputer(weights, 0.02)  # default: reward_clip regularisation, floor 0.5
+    total, _ = computer.compute(s)
+    # the regularisation -0.08 is floored at -0.5 * 0.04 = -0.02; the collision counts in full
+    torch.testing.assert_close(total[:2], torch.tensor([0.04 - 0.3 - 0.02, 0.04 - 0.9 - 0.02]))
+    assert computer.last_clipped[:2].tolist() == [True, True]
+    # legged_gym's clip of the total makes one link and three links cost the same (nothing)
+    legacy, _ = RewardComputer(weights, 0.02, RewardParamsCfg(reward_clip="total")).compute(s)
+    torch.testing.assert_close(legacy[:2], torch.tensor([0.0, 0.0]))
+    # a small regularisation is not clipped: v_z = 0.5 costs -0.005 > -0.02
+    _set(base_lin_vel=[[0.0, 0.0, 0.5]] * N)(s)
+    total, _ = computer.compute(s)
+    torch.testing.assert_close(total[:2], torch.tensor([0.04 - 0.3 - 0.005, 0.04 - 0.9 - 0.005]))
+    assert computer.last_clipped[:2].tolist() == [False, False]
+
+
+def test_bad_reward_clip_names_the_choices():
+    with pytest.raises(ValueError, match="reward_clip 'positive' is not one of"):
+        RewardParamsCfg(reward_clip="positive")
+    with pytest.raises(ValueError, match="task_terms \\['tracking_speed'\\] are not reward terms"):
+        RewardComputer({"tracking_yaw": 1.0}, 0.02, RewardParamsCfg(task_terms=("tracking_speed",)))
+
+
+def test_total_is_clipped_at_zero_in_legacy_mode_unless_disabled():
     s = neutral_state()
     _set(base_lin_vel=[[0.0, 0.0, 0.5], [0.0, 0.0, 0.0]], delta_yaw=[0.0, 0.0])(s)
     weights = {"lin_vel_z": -1.0, "tracking_yaw": 0.1}
     # robot 0: -1 * 0.02 * 0.25 + 0.1 * 0.02 * 1 = -0.003 -> clipped to 0; robot 1: 0 + 0.002 = 0.002
-    clipped, per_term = RewardComputer(weights, 0.02).compute(s)
+    clipped, per_term = RewardComputer(weights, 0.02, RewardParamsCfg(reward_clip="total")).compute(s)
     torch.testing.assert_close(clipped, torch.tensor([0.0, 0.002]))
     torch.testing.assert_close(per_term["lin_vel_z"], torch.tensor([-0.005, 0.0]))  # terms stay unclipped
-    raw, _ = RewardComputer(weights, 0.02, RewardParamsCfg(only_positive_rewards=False)).compute(s)
+    raw, _ = RewardComputer(weights, 0.02, RewardParamsCfg(reward_clip="none")).compute(s)
     torch.testing.assert_close(raw, torch.tensor([-0.003, 0.002]))
 
 

@@ -1,6 +1,8 @@
 """Weighted sum of the reward terms: total = sum_i weight_i * dt * term_i (legged_gym's dt scaling).
 
-With `RewardParamsCfg.only_positive_rewards` (the default, as legged_gym) the total is clipped at 0.
+`RewardParamsCfg.reward_clip` chooses the clip (default "regularisation": the task terms count in full,
+the sum of the other terms is floored at -regularisation_floor x the positive task reward; "total":
+legged_gym's max(sum, 0); "none"). `last_clipped` (N,) tells which steps the clip changed.
 
 Multiplying by the policy dt makes a weight a rate per second: the return over an episode of fixed
 duration does not change with the control frequency. Terms with weight 0 are not evaluated at all.
@@ -57,6 +59,13 @@ class RewardComputer:
         # weight * dt folded once; this is the factor each unscaled term is multiplied by
         self.scales = {name: w * self.dt for name, w in self.weights.items()}
         self.validate_inputs = validate_inputs
+        unknown = sorted(set(self.params.task_terms) - set(REWARDS))
+        if unknown:
+            raise ValueError(f"rewards.task_terms {unknown} are not reward terms; valid names: {sorted(REWARDS)}")
+        self.task_names = [n for n in self.scales if n in self.params.task_terms]
+        # the positive task reward: task terms with a positive weight (goal velocity, yaw)
+        self.positive_task_names = [n for n in self.task_names if self.weights[n] > 0]
+        self.last_clipped: torch.Tensor | None = None  # (N,) bool of the last compute()
 
     @property
     def names(self) -> list[str]:
@@ -71,12 +80,28 @@ class RewardComputer:
             s = s.with_params(self.params)
         if self.validate_inputs:
             s.validate()
-        total = torch.zeros_like(s.base_height)
+        task = torch.zeros_like(s.base_height)
+        positive_task = torch.zeros_like(task)
+        regularisation = torch.zeros_like(task)
         per_term = {}
         for name, scale in self.scales.items():
             value = REWARDS[name](s) * scale
             per_term[name] = value
-            total = total + value
-        if self.params.only_positive_rewards:
+            if name in self.task_names:
+                task = task + value
+                if name in self.positive_task_names:
+                    positive_task = positive_task + value
+            else:
+                regularisation = regularisation + value
+        total = task + regularisation
+        clip = self.params.reward_clip
+        if clip == "regularisation":
+            floor = -self.params.regularisation_floor * positive_task.clamp_min(0.0)
+            self.last_clipped = regularisation < floor
+            total = task + torch.maximum(regularisation, floor)
+        elif clip == "total":
+            self.last_clipped = total < 0.0
             total = total.clamp_min(0.0)
+        else:
+            self.last_clipped = torch.zeros_like(total, dtype=torch.bool)
         return total, per_term

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import torch
 
+REWARD_CLIPS = ("regularisation", "total", "none")
+
 
 @dataclass
 class RewardParamsCfg:
@@ -31,10 +33,21 @@ class RewardParamsCfg:
     # soft torque limits: factor * actuator limit; below 1 because MuJoCo clips torques at the hard limit,
     # so at 1.0 the torque_limits term could never fire
     soft_torque_limit_factor: float = 0.9
-    # clip the summed step reward at 0 from below (legged_gym's `only_positive_rewards`, inherited by
-    # Extreme Parkour): without it a freshly initialised humanoid, whose penalties outweigh its tracking
-    # rewards, learns that falling early maximises return. Per-term episode logs stay unclipped.
-    only_positive_rewards: bool = True
+    # How the summed step reward is clipped (envs/rewards/compute.py):
+    #   regularisation: only the sum of the regularisation terms (every term not in task_terms) is
+    #     floored, at -regularisation_floor x the step's positive task reward. The task terms always
+    #     count in full: one colliding link costs less than nine, and at least (1 - floor) of the goal and
+    #     yaw reward survives however large action_rate etc. get (a fresh humanoid with large action noise).
+    #     Without collisions the total stays >= 0, so falling early never pays (legged_gym's reason to clip).
+    #   total: legged_gym's only_positive_rewards, max(sum, 0): one G1 link in collision (-0.3 per step)
+    #     already cancels the best step's 0.08, so one link and nine cost the same, and action_rate alone
+    #     zeroes every step once the action std passes ~0.58.
+    #   none: the plain sum.
+    # Per-term episode logs stay unclipped; the share of steps whose regularisation was clipped is logged.
+    reward_clip: str = "regularisation"
+    regularisation_floor: float = 0.5
+    # The task terms (the paper's goal velocity, yaw tracking and collision): never clipped.
+    task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision")
 
     def __post_init__(self) -> None:
         for name in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor", "soft_torque_limit_factor"):
@@ -45,6 +58,10 @@ class RewardParamsCfg:
                      "air_time_target", "air_time_min_command"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"RewardParamsCfg.{name} must be >= 0, got {getattr(self, name)}")
+        if self.reward_clip not in REWARD_CLIPS:
+            raise ValueError(f"RewardParamsCfg.reward_clip {self.reward_clip!r} is not one of {list(REWARD_CLIPS)}")
+        if not 0.0 <= self.regularisation_floor <= 1.0:
+            raise ValueError(f"RewardParamsCfg.regularisation_floor must be in [0, 1], got {self.regularisation_floor}")
         if self.goal_vel_command_floor <= 0.0:
             raise ValueError(f"RewardParamsCfg.goal_vel_command_floor must be > 0, got {self.goal_vel_command_floor}")
 
