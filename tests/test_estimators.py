@@ -23,6 +23,7 @@ def _runner_with_rollout(policy_type="vision", precision="float32", seed=0, esti
     train = TrainCfg(num_steps_per_env=16, precision=precision)
     train.estimators.velocity_learning_rate = estimator_lr
     train.estimators.return_learning_rate = estimator_lr
+    train.estimators.switch_period = 5  # carried windows: steps 0..10 of the 16-step rollout are complete
     resolved = learning_dict(train, PolicyCfg(type=policy_type, **SMALL), robot="fake", num_envs=32)
     runner = VBComRunner(env, resolved, log_dir=None)
     _collect(runner.alg, env, train.num_steps_per_env)
@@ -112,7 +113,9 @@ def test_reported_losses_are_means_over_all_minibatches():
     history = alg.storage.observations["proprio_history"].flatten(0, 1)
     with torch.no_grad():
         velocity_mse = (alg.actor.estimate_velocity(history) - alg.velocity_targets.flatten(0, 1)).pow(2).mean()
-        return_mse = (alg.return_estimator(history) - alg.return_targets.flatten(0, 1)).pow(2).mean()
+        return_history, return_targets = alg.return_batch()
+        assert return_history.shape[0] == 11 * 32
+        return_mse = (alg.return_estimator(return_history) - return_targets).pow(2).mean()
     losses = alg.update_estimators()
     assert losses["velocity_estimator"] == pytest.approx(velocity_mse.item(), rel=1e-4)
     assert losses["return_estimator"] == pytest.approx(return_mse.item(), rel=1e-4)

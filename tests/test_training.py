@@ -23,6 +23,7 @@ TINY = [
     "train.num_steps_per_env=4", "train.save_interval=100",
     "train.algorithm.num_learning_epochs=2", "train.algorithm.num_mini_batches=2",
     "train.estimators.num_learning_epochs=2",
+    "train.estimators.switch_period=3",  # the carried return window completes within the first 4-step rollout
     "policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32,32]",
     "policy.terrain_encoder_dims=[16,8]", "policy.velocity_estimator_dims=[32,16]",
     "policy.return_estimator_dims=[32,32]",

@@ -56,7 +56,7 @@ class EstimatorCfg:
     return_target: Literal["td_lambda", "mc"] = "td_lambda"
     switch_period: int = 50  # T: the return window is n in [t, t+T]
     lam: float = 0.95  # lambda of the return-estimator target (not GAE's)
-    beyond_rollout: Literal["truncate", "last_value"] = "truncate"
+    beyond_rollout: Literal["carry", "truncate", "last_value"] = "carry"  # see cfg/train/base.yaml
     velocity_learning_rate: float = 1.0e-3
     return_learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0

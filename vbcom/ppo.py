@@ -5,7 +5,9 @@ Single-stage training (paper, "State Estimation" and "Policy Return Estimation")
   extras["next_base_lin_vel"], the base velocity after each step taken before any reset;
 - the return estimator (a separate network on the proprioceptive history only) regresses the
   lambda-return over the switch period T built from GAE's returns (vbcom.return_targets), or the
-  Monte-Carlo target for the ablation.
+  Monte-Carlo target for the ablation; with `beyond_rollout: carry` (the default) every target spans its
+  whole window, the steps carried across iterations (vbcom.return_window), so the return estimator
+  learns from the steps that ended T steps ago.
 Each estimator has its own optimiser; both run `estimator_epochs` passes (default 2, cfg/train/base.yaml) over the
 rollout in PPO's number of minibatches, their losses reported as the mean over all minibatches. PPO's own optimiser holds only the policy
 (actor without the velocity estimator) and the critic, so the estimators never touch the policy
@@ -35,6 +37,7 @@ from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
 
 from vbcom.networks import HISTORY, VELOCITY_ESTIMATE, ObsDims, ReturnEstimator, VBComActor, build_networks
 from vbcom.return_targets import compute_return_targets
+from vbcom.return_window import ReturnWindow
 
 VELOCITY_TARGET_KEY = "next_base_lin_vel"
 
@@ -78,7 +81,7 @@ class VBComPPO(PPO):
         return_target: str = "td_lambda",
         switch_period: int = 50,
         return_lambda: float = 0.95,
-        beyond_rollout: str = "truncate",
+        beyond_rollout: str = "carry",
         velocity_learning_rate: float = 1e-3,
         return_learning_rate: float = 1e-3,
         estimator_max_grad_norm: float = 1.0,
@@ -111,6 +114,10 @@ class VBComPPO(PPO):
         self._step_velocity: torch.Tensor | None = None  # estimate of the last act(), stored by process_env_step
         self.raw_rewards = torch.zeros(steps, envs, device=self.device)
         self.return_targets = torch.zeros(steps, envs, device=self.device)
+        # carry: the window's steps across iterations; the estimator's batch is (return_history, return_targets)
+        self.return_window = ReturnWindow(return_target, switch_period, steps, envs,
+                                          storage.observations[HISTORY].shape[-1], return_lambda, self.gamma,
+                                          self.device) if beyond_rollout == "carry" else None
 
     # --- rollout --------------------------------------------------------------------------------
     def act(self, obs: TensorDict) -> torch.Tensor:
@@ -142,6 +149,10 @@ class VBComPPO(PPO):
         """GAE (rsl-rl), then the return-estimator targets from the un-normalised returns G_n = A_n + V_n."""
         super().compute_returns(obs)
         st = self.storage
+        if self.return_window is not None:
+            self.return_window.push(st.observations[HISTORY], st.returns.squeeze(-1), self.raw_rewards,
+                                    st.dones.squeeze(-1))
+            return
         last_values = self.critic(obs).detach().squeeze(-1)
         targets = compute_return_targets(
             self.return_target,
@@ -175,34 +186,51 @@ class VBComPPO(PPO):
         loss_dict.update(estimator_losses)
         return loss_dict
 
+    def return_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(history (M, D), target (M,)) the return estimator learns from in this update: the steps whose
+        window completed with the last rollout (carry; M = 0 in a run's first ceil(T / L) iterations), or
+        the stored rollout's steps with targets cut at its end (truncate / last_value)."""
+        if self.return_window is not None:
+            history, targets = self.return_window.batch()
+        else:
+            history, targets = self.storage.observations[HISTORY], self.return_targets
+        return history.flatten(0, 1), targets.flatten(0, 1).detach()
+
     def update_estimators(self) -> dict[str, float]:
+        """Losses: the velocity estimator's always; the return estimator's only when it had steps to learn."""
         st = self.storage
         history = st.observations[HISTORY].flatten(0, 1)
         velocity_targets = self.velocity_targets.flatten(0, 1)
-        return_targets = self.return_targets.flatten(0, 1).detach()
-        batch_size = history.shape[0]
-        minibatch = batch_size // self.num_mini_batches
+        return_history, return_targets = self.return_batch()
+        minibatch = history.shape[0] // self.num_mini_batches
+        return_minibatch = return_history.shape[0] // self.num_mini_batches
         autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
                                   enabled=self.use_mixed_precision)
         velocity_sum, return_sum, count = 0.0, 0.0, 0
         for _ in range(self.estimator_epochs):
             order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
+            return_order = torch.randperm(self.num_mini_batches * return_minibatch, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = order[i * minibatch : (i + 1) * minibatch]
-                batch = history[idx]
                 with autocast:
-                    velocity = self.actor.estimate_velocity(batch)
-                    estimate = self.return_estimator.forward_fp32_head(batch)
+                    velocity = self.actor.estimate_velocity(history[idx])
                 velocity_loss = (velocity.float() - velocity_targets[idx]).pow(2).mean()
-                return_loss = (estimate.float() - return_targets[idx]).pow(2).mean()
                 self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
-                self._step(self.return_optimizer, list(self.return_estimator.parameters()), return_loss)
                 velocity_sum += velocity_loss.item()
-                return_sum += return_loss.item()
                 count += 1
+                if return_minibatch:
+                    ridx = return_order[i * return_minibatch : (i + 1) * return_minibatch]
+                    with autocast:
+                        estimate = self.return_estimator.forward_fp32_head(return_history[ridx])
+                    return_loss = (estimate.float() - return_targets[ridx]).pow(2).mean()
+                    self._step(self.return_optimizer, list(self.return_estimator.parameters()), return_loss)
+                    return_sum += return_loss.item()
         self.actor.core.velocity_estimator.update_normalization(history)
         self.return_estimator.update_normalization(history)
-        return {"velocity_estimator": velocity_sum / count, "return_estimator": return_sum / count}
+        losses = {"velocity_estimator": velocity_sum / count}
+        if return_minibatch:
+            losses["return_estimator"] = return_sum / count
+        return losses
 
     def _step(self, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], loss: torch.Tensor) -> None:
         optimizer.zero_grad(set_to_none=True)

@@ -2,7 +2,7 @@
 # (cfg/policy/*.yaml) and `--set train.<key>=value` override them.
 
 # Rollout length per iteration. 24 steps is legged_gym's and the paper family's choice; a return
-# window of T > 23 steps then always leaves the rollout (see estimators.beyond_rollout).
+# window of T > 23 steps then always leaves the rollout: estimators.beyond_rollout carries it over.
 num_steps_per_env: 24
 # Iterations of a full run (an Extreme-Parkour-sized budget); train.py --max-iterations overrides it.
 max_iterations: 3000
@@ -52,9 +52,12 @@ estimators:
   return_target: td_lambda
   switch_period: 50         # T; the paper's best of {1, 5, 50, 100}
   lam: 0.95                 # lambda of the return window (the paper gives none; GAE's value)
-  # The window past the rollout end: truncate (renormalise over the steps inside the rollout) or
-  # last_value (fill the missing steps with the critic's value after the rollout).
-  beyond_rollout: truncate
+  # The window past the rollout end. carry: keep the last T + L steps across iterations, so that every
+  # target spans its whole window [t, t+T] (vbcom/return_window.py; the estimator learns from the steps
+  # that ended T steps ago and skips the first ceil(T / L) iterations). Cut at the rollout instead, T = 23,
+  # 50 and 100 gave identical targets with 24-step rollouts (issue 9). The cut ablations: truncate
+  # (renormalise over the steps inside the rollout) or last_value (fill the missing steps with V(s_L)).
+  beyond_rollout: carry
   velocity_learning_rate: 1.0e-3   # own Adam optimiser; PPO's initial rate
   return_learning_rate: 1.0e-3     # own Adam optimiser; PPO's initial rate
   max_grad_norm: 1.0               # gradient clipping of each estimator, as PPO's
