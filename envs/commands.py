@@ -132,14 +132,19 @@ class GoalCommands:
         needed = torch.ceil(walk_s / self.dt - 1e-6).long() + self.hold_steps * self.num_goals
         return torch.maximum(base, needed)
 
-    def completion(self, env_ids: torch.Tensor, elapsed_limit_steps: torch.Tensor) -> torch.Tensor:
-        """(n,) goals reached / goals the command allowed in an episode of `elapsed_limit_steps` (its
-        time limit): the goals whose course distance plus holds fit into limit * v_c (at least one goal)."""
-        time_s = elapsed_limit_steps.float() * self.dt
+    def allowed_goals(self, env_ids: torch.Tensor, limit_steps: torch.Tensor) -> torch.Tensor:
+        """(n,) long: the goals whose course distance (plus their holds) the command covers in `limit_steps`."""
+        time_s = limit_steps.float() * self.dt
         reach = self.slowest_command(env_ids)[:, None] * (
             time_s[:, None] - self.hold_steps * self.dt * torch.arange(1, self.num_goals + 1, device=self.device))
-        allowed = (self.course_dist[env_ids] <= reach + 1e-4).sum(dim=1).clamp(min=1)
-        return (self.goal_idx[env_ids].float() / allowed.float()).clamp(max=1.0)
+        return (self.course_dist[env_ids] <= reach + 1e-4).sum(dim=1)
+
+    def completion(self, env_ids: torch.Tensor, limit_steps: torch.Tensor) -> torch.Tensor:
+        """(n,) goals reached / goals the command allowed in an episode that had `limit_steps` to run;
+        NaN where it allowed none (an episode cut short before it could reach a goal is not judged)."""
+        allowed = self.allowed_goals(env_ids, limit_steps).float()
+        done = (self.goal_idx[env_ids].float() / allowed.clamp(min=1.0)).clamp(max=1.0)
+        return torch.where(allowed > 0, done, torch.full_like(done, float("nan")))
 
     def _sample_speed(self, n: int) -> torch.Tensor:
         lo, hi = self.cfg.lin_vel_range

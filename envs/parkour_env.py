@@ -171,6 +171,7 @@ class ParkourEnv(VecEnv):
         # max_episode_length is the longest any course and command can get
         self._min_episode_steps = self.max_episode_length
         self.episode_limit = torch.full((n,), self.max_episode_length, dtype=torch.long, device=dev)
+        self._steps_run = torch.zeros(n, dtype=torch.long, device=dev)
         self.max_episode_length = self._longest_episode()
         self.curriculum_enabled = cfg.curriculum
         self.eval_tiles: tuple[torch.Tensor, torch.Tensor] | None = None
@@ -413,6 +414,7 @@ class ParkourEnv(VecEnv):
         if failed_np.any():
             self._sanitise(failed)
         self.episode_length_buf += 1
+        self._steps_run += 1  # steps this episode really ran (episode_length_buf may start part-way)
         self.obstacles.tick()
         reached = self.commands.update(self.base_pos[:, :2], self.base_yaw)
 
@@ -513,7 +515,12 @@ class ParkourEnv(VecEnv):
             # construction and would otherwise move every robot one row down again
             ran = ids[self.episode_length_buf[ids] > 0]
             # judged on the goals the command allowed in the episode's time (envs/commands.py)
-            completion = self.commands.completion(ran, self.episode_limit[ran])
+            # The time the episode had: its limit minus the steps it started at (rsl-rl's
+            # init_at_random_ep_len starts episodes part-way; one cut to less than a goal's worth is not judged)
+            had = self.episode_limit[ran] - (self.episode_length_buf[ran] - self._steps_run[ran])
+            completion = self.commands.completion(ran, had)
+            judged = ~torch.isnan(completion)
+            ran, completion = ran[judged], completion[judged]
             self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], completion, self.cfg.terrain, self.generator)
         rows, cols = self.terrain_rows[ids], self.terrain_cols[ids]
         goals = self.goals_table[rows, cols]  # (n, G, 2)
@@ -533,6 +540,7 @@ class ParkourEnv(VecEnv):
         self.last_actions[ids] = 0.0
         self.last_joint_vel[ids] = torch.from_numpy(qvel[:, 6:6 + self.num_actions]).to(self.device, torch.float32)
         self.episode_length_buf[ids] = 0
+        self._steps_run[ids] = 0
         self._episode_sum_rows[:, ids] = 0.0
         self.metrics.clear(ids)  # a reset outside step() (reset(), set_eval_mode) starts clean metrics too
         self._first_reset = False

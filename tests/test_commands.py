@@ -143,6 +143,8 @@ def test_completion_counts_only_the_goals_the_command_allowed():
     assert cmds.completion(ids, limit).tolist() == pytest.approx([1.0, 0.5])
     # with the time for the whole course, completion is the fraction of all goals
     assert cmds.completion(ids, torch.tensor([2040, 2040])).tolist() == pytest.approx([0.5, 0.25])
+    # an episode cut to 3 s (rsl-rl's random initial episode lengths) allowed no goal: not judged
+    assert torch.isnan(cmds.completion(ids, torch.tensor([150, 150]))).all()
 
 
 def test_zero_speed_command_cannot_be_combined_with_command_scaled_episodes():

@@ -366,11 +366,17 @@ def test_next_base_lin_vel_is_the_pre_reset_velocity(g1):
 
 
 def test_curriculum_moves_robots_that_reach_no_goal_down(g1):
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=8, seed=0)
+    # 2.5 s at v_c = 1 m/s allow the first goal (~2 m away); standing still reaches none
+    commands = CommandsCfg(lin_vel_range=(1.0, 1.0), episode_time_slack=0.0)
+    env = ParkourEnv(quiet_cfg(episode_length_s=2.5, commands=commands), g1, num_envs=8, seed=0)
     assert set(env.terrain_rows.tolist()) == {0, 1}  # initial rows drawn from [0, max_init_level = 1]
-    for _ in range(5):
-        env.step(zeros(env))
-    # every episode timed out with 0 of 8 goals (< move_down_completion 0.25): one row down, not below 0
+    ended = torch.zeros(8, dtype=torch.bool)
+    for _ in range(env.max_episode_length):
+        _, _, dones, _ = env.step(zeros(env))
+        ended |= dones.bool()
+    assert ended.all()
+    # every episode ended (time-out or fall) with 0 of the 1 allowed goal (< move_down_completion 0.25):
+    # one row down, not below 0
     assert env.terrain_rows.tolist() == [0] * 8
 
 
@@ -507,3 +513,14 @@ def test_non_finite_actions_are_rejected(g1):
     actions[1, 3] = float("nan")
     with pytest.raises(ValueError, match=r"env\(s\) \[1\]"):
         env.step(actions)
+
+
+def test_an_episode_started_part_way_is_not_judged_by_the_curriculum(g1):
+    # rsl-rl's init_at_random_ep_len: an episode that starts one step before its limit times out at once;
+    # it had no time to reach a goal, so it must not move its robot down a level
+    env = ParkourEnv(quiet_cfg(), g1, num_envs=4, seed=0)
+    env.terrain_rows[:] = 1
+    env.episode_length_buf[:] = env.episode_limit - 1
+    _, _, dones, extras = env.step(zeros(env))
+    assert dones.tolist() == [1, 1, 1, 1] and extras["time_outs"].all()
+    assert env.terrain_rows.tolist() == [1, 1, 1, 1]
