@@ -23,7 +23,6 @@ TINY = [
     "train.num_steps_per_env=4", "train.save_interval=100",
     "train.algorithm.num_learning_epochs=2", "train.algorithm.num_mini_batches=2",
     "train.estimators.num_learning_epochs=2",
-    "train.estimators.switch_period=3",  # the carried return window completes within the first 4-step rollout
     "policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32,32]",
     "policy.terrain_encoder_dims=[16,8]", "policy.velocity_estimator_dims=[32,16]",
     "policy.return_estimator_dims=[32,32]",
@@ -76,11 +75,12 @@ def _adam_state(opt):
 
 
 def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
-    first = make_runner(log_dir=tmp_path / "a")
+    short_window = ["train.estimators.switch_period=3"]  # carried windows complete in the first 4-step rollout
+    first = make_runner(log_dir=tmp_path / "a", extra=short_window)
     first.learn(2)
     ckpt = first.last_checkpoint()
     assert load_checkpoint(ckpt)["iter"] == 2
-    resumed = make_runner(log_dir=tmp_path / "b", seed=1)
+    resumed = make_runner(log_dir=tmp_path / "b", seed=1, extra=short_window)
     resumed.load(ckpt)
     assert resumed.current_learning_iteration == 2
     for name in ("optimizer", "velocity_optimizer", "return_optimizer"):
