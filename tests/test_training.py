@@ -75,11 +75,12 @@ def _adam_state(opt):
 
 
 def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
-    first = make_runner(log_dir=tmp_path / "a")
+    short_window = ["train.estimators.switch_period=3"]  # carried windows complete in the first 4-step rollout
+    first = make_runner(log_dir=tmp_path / "a", extra=short_window)
     first.learn(2)
     ckpt = first.last_checkpoint()
     assert load_checkpoint(ckpt)["iter"] == 2
-    resumed = make_runner(log_dir=tmp_path / "b", seed=1)
+    resumed = make_runner(log_dir=tmp_path / "b", seed=1, extra=short_window)
     resumed.load(ckpt)
     assert resumed.current_learning_iteration == 2
     for name in ("optimizer", "velocity_optimizer", "return_optimizer"):
