@@ -95,22 +95,61 @@ def test_obstacle_moves_per_sim_via_mocap_pos(robot_path, terrain):
     np.testing.assert_array_equal(be.mocap_pos[1, 0], scene.obstacle_park_pos)
 
 
-def test_obstacle_collides_with_robot(robot_path, terrain):
-    """A robot dropped onto the obstacle's top (z = 1.6) rests on it; the same drop elsewhere falls to the floor."""
-    scene = build_scene(robot_path, terrain, SimCfg())
+SLAB_XML = """
+<mujoco model="slab">
+  <worldbody>
+    <body name="pelvis" pos="0 0 0.6">
+      <freejoint name="floating_base"/>
+      <geom name="pelvis_col" type="box" size="0.1 0.15 0.05" mass="5" contype="2" conaffinity="1"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _normal_force_from(model, data, geom: int) -> float:
+    """Sum of the normal forces of the contacts that involve `geom` (plain MuJoCo, not the backend)."""
+    total, f = 0.0, np.zeros(6)
+    for j in range(data.ncon):
+        c = data.contact[j]
+        if geom in (c.geom1, c.geom2):
+            mujoco.mj_contactForce(model, data, j, f)
+            total += f[0]
+    return total
+
+
+def test_obstacle_collides_with_robot(tmp_path, terrain):
+    """What physics guarantees, not one trajectory: a flat slab (one box body, the robot collision
+    classes) dropped 1 cm onto the obstacle's top (z = 1.6) is in contact with the obstacle's geom
+    within a bounded time, and at rest the top carries its whole weight (sum of normal forces = m g);
+    the same drop in a sim whose obstacle is parked never touches it and falls to the floor.
+    (A jointed toy with a leg landing on a 0.3 m top tips one way or the other depending on the
+    CPU's rounding, so it cannot be asserted where it ends.)"""
+    path = tmp_path / "slab.xml"
+    path.write_text(SLAB_XML)
+    scene = build_scene(path, terrain, SimCfg())
     m = scene.model
     be = MujocoBatchBackend(m, 2, 1)
-    be.mocap_pos[0, 0] = [1.0, 1.0, 0.8]
     q = np.tile(m.qpos0, (2, 1))
-    q[:, 0:3] = [1.0, 1.0, 1.7]
+    q[:, 0:3] = [1.0, 1.0, 1.6 + 0.05 + 0.01]
     be.reset(np.arange(2), q, np.zeros((2, m.nv)))
-    be.mocap_pos[0, 0] = [1.0, 1.0, 0.8]  # reset parked it again: place it after the reset
-    for _ in range(40):
+    be.mocap_pos[0, 0] = [1.0, 1.0, 0.8]  # reset parked it: place it after the reset (top at z = 1.6)
+    weight = float(m.body_subtreemass[m.body("pelvis").id]) * -float(m.opt.gravity[2])
+    g = scene.obstacle_geom_id
+    first_contact, touched_parked, forces = None, False, []
+    steps = 60  # 60 x 4 x 5 ms = 1.2 s: free fall of 1 cm takes 45 ms, the fall to the floor 0.6 s
+    for i in range(steps):
         be.step(4)
-    # sim 0 is held up by the box: the pelvis (half-height 0.05) lies above its top, however the toy
-    # tipped, and no higher than it started; sim 1, with its obstacle parked, fell to the floor (z = 0)
-    assert 1.6 + 0.05 - 1e-3 < be.qpos[0, 2] < 1.75
-    assert be.qpos[1, 2] < 0.7
+        on_top = _normal_force_from(m, be.get_data(0), g)
+        touched_parked |= _normal_force_from(m, be.get_data(1), g) > 0.0
+        if first_contact is None and on_top > 0.0:
+            first_contact = i
+        forces.append(on_top)
+    assert first_contact is not None and first_contact < 10  # within 0.2 s of the drop
+    # the last 0.2 s: resting on the top, which carries the weight (soft contacts settle within 1 %)
+    np.testing.assert_allclose(forces[-10:], weight, rtol=0.01)
+    assert be.qpos[0, 2] > 1.6  # the slab's centre is above the top it rests on
+    assert not touched_parked and be.qpos[1, 2] < 0.2  # on the floor (z = 0), 1.5 m below the top
 
 
 def test_missing_robot_file_is_a_clear_error(tmp_path, terrain):
