@@ -8,22 +8,33 @@
 
 Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
 figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
+Every input (options, protocol file, output paths, checkpoints) is checked before any evaluation: a bad
+one ends with one line `play.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1: traceback).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from vbcom.cli import ArgumentParser, check_creatable_dir, check_creatable_file, check_readable_file, run_cli
+
 REPO = Path(__file__).resolve().parent
 DEFAULT_CFG = REPO / "cfg" / "eval" / "paper.yaml"
 
 
-def _list(text, cast=str):
-    return [cast(x) for x in text.split(",") if x.strip()] if text is not None else None
+def _list(text, cast=str, option: str = ""):
+    if text is None:
+        return None
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    try:
+        return [cast(x) for x in items]
+    except ValueError:
+        raise ValueError(f"{option} '{text}': expected a comma list of numbers, e.g. 0,0.3,1.0") from None
 
 
 def _variant(text: str) -> tuple[str, str, str]:
@@ -35,7 +46,7 @@ def _variant(text: str) -> tuple[str, str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(prog="play.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--vision", help="vision policy checkpoint")
     p.add_argument("--blind", help="blind policy checkpoint")
     p.add_argument("--noisy", help="Noisy Perceptive baseline checkpoint")
@@ -63,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
                         "joint speed on the evaluation terrains, clean perception) and exit")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
 
 
@@ -77,6 +89,11 @@ def _load_checkpoints(args) -> dict:
 
 
 def _rule(args) -> dict:
+    if args.alpha is not None and not (math.isfinite(args.alpha) and args.alpha >= 0):
+        raise ValueError(f"--alpha {args.alpha}: must be a finite number >= 0 (G_th = mean of G_b over the "
+                         "window - alpha); --no-threshold runs VB-Com without G_th")
+    if args.max_joint_speed is not None and not (math.isfinite(args.max_joint_speed) and args.max_joint_speed > 0):
+        raise ValueError(f"--max-joint-speed {args.max_joint_speed}: must be a positive number of rad/s")
     if args.no_threshold and args.alpha is not None:
         raise ValueError("--alpha and --no-threshold contradict each other; give one of them")
     rule = {}
@@ -163,12 +180,24 @@ def main(argv=None) -> dict:
     from vbcom.evaluation.runner import evaluate
 
     args = build_parser().parse_args(argv)
-    overrides = {"methods": _list(args.methods), "noises": _list(args.noise), "levels": _list(args.levels, float),
-                 "terrains": _list(args.terrains), "repeats": args.repeats, "episodes": args.episodes,
-                 "seed": args.seed, "ablation": args.ablation, "late_obstacle_step": args.late_obstacle,
-                 "max_episode_s": args.max_episode_s}
-    cfg = load_eval_cfg(args.cfg, overrides)  # validates methods, noises, levels, terrains
-    out = Path(args.out)
+    # every check before any work: options, protocol, output paths, checkpoints
+    overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
+                 "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
+                 "repeats": args.repeats, "episodes": args.episodes, "seed": args.seed, "ablation": args.ablation,
+                 "late_obstacle_step": args.late_obstacle, "max_episode_s": args.max_episode_s}
+    sources = {"methods": "--methods", "noises": "--noise", "levels": "--levels", "terrains": "--terrains",
+               "repeats": "--repeats", "episodes": "--episodes", "seed": "--seed", "ablation": "--ablation",
+               "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s"}
+    cfg = load_eval_cfg(check_readable_file(args.cfg, "--cfg"), overrides, sources)
+    rule = _rule(args)
+    out = check_creatable_dir(args.out, "--out")
+    if args.export:
+        check_creatable_file(args.export, "--export")
+        if not (args.vision and args.blind):
+            raise ValueError("--export needs --vision and --blind")
+    for role in ("vision", "blind", "noisy"):
+        if getattr(args, role):
+            check_readable_file(getattr(args, role), f"--{role}")
     shared = _load_checkpoints(args)
     if args.calibrate_guard:
         result = calibrate_guard(shared, cfg, out, not args.no_progress)
@@ -180,9 +209,7 @@ def main(argv=None) -> dict:
         from vbcom.export import export_vbcom
         from vbcom.vbcom_policy import VBComPolicy
 
-        if "vision" not in shared or "blind" not in shared:
-            raise ValueError("--export needs --vision and --blind")
-        paths["export"] = export_vbcom(VBComPolicy.from_loaded(shared["vision"], shared["blind"], **_rule(args)),
+        paths["export"] = export_vbcom(VBComPolicy.from_loaded(shared["vision"], shared["blind"], **rule),
                                        args.export)
     make_env, env_cfg = _env_factory(shared, specs, cfg)
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
@@ -208,7 +235,4 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    try:
-        main(sys.argv[1:])
-    except ValueError as err:  # bad input: a clear message, no traceback
-        sys.exit(f"play.py: error: {err}")
+    run_cli("play.py", main, sys.argv[1:])

@@ -6,89 +6,167 @@
 
 The configuration is composed from cfg/ (env/base + terrain/<t> + robot/<r> + train/base + policy/<p>),
 `--set` overrides are applied to the resolved dict and the result is validated again (an unknown key
-is an error naming it); the resolved configuration is printed and saved as <run dir>/config.yaml and
-inside every checkpoint. `--max-iterations` counts iterations of this call (a resumed run continues
-its iteration count from the checkpoint). Multi-process: `torchrun --nproc_per_node K train.py ...`
+is an error naming it); the resolved configuration is saved as <run dir>/config.yaml and inside every
+checkpoint. The console shows a short header and one compact line per iteration (the full block every
+--full-log-every iterations, or always with --verbose). Every input is checked before any work: a bad
+one ends with one line `train.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1 for the
+traceback). `--max-iterations` counts iterations of this call (a resumed run continues its iteration
+count from the checkpoint). Multi-process: `torchrun --nproc_per_node K train.py ...`
 (gloo on CPU, nccl with --device cuda); every process owns its own batch of --num-envs robots.
 """
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
 
-import torch
-import yaml
-
+import robots  # light (YAML and numpy): torch is imported only after every check
+from vbcom.cli import ArgumentParser, check_creatable_dir, run_cli
 from robots.configclass import ConfigError
-from vbcom.config import POLICY_TYPES, compose, experiment_from_dict
-from vbcom.distributed import device_for_rank, dist_info
+from vbcom.config import POLICY_TYPES
 
 REPO_ROOT = Path(__file__).resolve().parent
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    import robots
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
 
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = ArgumentParser(prog="train.py", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--robot", required=True, choices=robots.available())
     p.add_argument("--policy", required=True, choices=POLICY_TYPES)
     p.add_argument("--terrain", default="parkour", help="cfg/terrain/<name>.yaml (parkour, flat)")
-    p.add_argument("--num-envs", type=int, default=None, help="robots per process (default: run.num_envs)")
-    p.add_argument("--max-iterations", type=int, default=None, help="iterations of this call (train.max_iterations)")
+    p.add_argument("--num-envs", type=_positive_int, default=None, help="robots per process (default: run.num_envs)")
+    p.add_argument("--max-iterations", type=_positive_int, default=None,
+                   help="iterations of this call (train.max_iterations)")
     p.add_argument("--device", default=None, choices=["cpu", "cuda"], help="default: run.device (cpu)")
-    p.add_argument("--seed", type=int, default=None, help="default: run.seed; rank r of torchrun adds r")
+    p.add_argument("--seed", type=_non_negative_int, default=None, help="default: run.seed; rank r of torchrun adds r")
     p.add_argument("--run-dir", default=None, help="output folder (default runs/<robot>_<policy>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint to continue from (models, optimisers, iteration)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any resolved key, e.g. --set train.precision=bf16 (repeatable)")
+    p.add_argument("--verbose", action="store_true", help="print rsl-rl's full block every iteration")
+    p.add_argument("--full-log-every", type=_positive_int, default=50, metavar="N",
+                   help="print the full block every N iterations, one compact line otherwise (default 50)")
+    p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p.parse_args(argv)
 
 
 def resolve(args: argparse.Namespace) -> dict:
     """The validated, resolved experiment dict of the command line."""
+    from vbcom.config import compose, experiment_from_dict
+
     run = {k: v for k, v in {"num_envs": args.num_envs, "device": args.device, "seed": args.seed,
                              "run_dir": args.run_dir}.items() if v is not None}
     overrides = list(args.overrides)
     if args.max_iterations is not None:
         overrides.append(f"train.max_iterations={args.max_iterations}")
     resolved = compose(args.robot, args.policy, args.terrain, run=run, overrides=overrides)
-    experiment_from_dict(resolved, "configuration after --set")  # re-validate every section
+    try:
+        experiment_from_dict(resolved, "configuration after --set")  # re-validate every section
+    except ConfigError as err:  # name the override that made it invalid, not just the section
+        for k in range(len(overrides)):
+            partial = compose(args.robot, args.policy, args.terrain, run=run, overrides=overrides[: k + 1])
+            try:
+                experiment_from_dict(partial, "configuration")
+            except ConfigError as inner:
+                option = f"--set {overrides[k]}" if k < len(args.overrides) else f"--max-iterations {args.max_iterations}"
+                raise ConfigError(f"{option}: {str(inner).removeprefix('configuration: ')}") from err
+        raise
     return resolved
+
+
+def header(exp, run_dir: Path, resume: str | None) -> str:
+    """The few lines a person needs before iteration 0 (the whole configuration is in config.yaml)."""
+    lines = [f"VB-Com training: robot {exp.run.robot}, policy {exp.policy.type}, terrain {exp.run.terrain}, "
+             f"{exp.run.num_envs} envs, device {exp.run.device}, precision {exp.train.precision}, "
+             f"{exp.train.max_iterations} iterations, seed {exp.run.seed}",
+             f"run folder: {run_dir} (resolved configuration: {run_dir / 'config.yaml'})"]
+    if resume:
+        lines.append(f"resuming from {resume}")
+    return "\n".join(lines)
+
+
+def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]:
+    """Every check that needs no environment: configuration, device, run folder, resume checkpoint."""
+    from vbcom.config import experiment_from_dict
+
+    resolved = resolve(args)
+    exp = experiment_from_dict(resolved)
+    if exp.run.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device {exp.run.device}: CUDA is not available on this machine "
+                             f"(torch {torch.__version__}); use --device cpu")
+    run_dir = Path(exp.run.run_dir or REPO_ROOT / "runs" / f"{exp.run.robot}_{exp.policy.type}_{time.strftime('%Y%m%d-%H%M%S')}")
+    check_creatable_dir(run_dir, "--run-dir")
+    resume = None
+    if args.resume:
+        from vbcom.checkpoint import check_kind, load_checkpoint
+
+        resume = load_checkpoint(args.resume)
+        check_kind(resume, exp.run.robot, exp.policy.type, args.resume)
+    resolved["run"]["run_dir"] = str(run_dir)
+    return resolved, exp, run_dir, resume
 
 
 def main(argv: list[str] | None = None) -> Path:
     """Train; returns the path of the last checkpoint written (its folder is the run folder)."""
-    from envs.parkour_env import ParkourEnv
-    from vbcom.runner import VBComRunner
+    import yaml
 
     args = parse_args(argv)
-    resolved = resolve(args)
-    exp = experiment_from_dict(resolved)
+    resolved, exp, run_dir, resume = validate(args)
+
+    import torch
+
+    from envs.parkour_env import ParkourEnv
+    from vbcom.distributed import device_for_rank, dist_info
+    from vbcom.runner import VBComRunner
+
     info = dist_info()
     device = device_for_rank(exp.run.device)
-    run_dir = Path(exp.run.run_dir or REPO_ROOT / "runs" / f"{exp.run.robot}_{exp.policy.type}_{time.strftime('%Y%m%d-%H%M%S')}")
-    resolved["run"]["run_dir"] = str(run_dir)
-    if info.is_main:
-        print(yaml.safe_dump(resolved, sort_keys=False), flush=True)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
-
-    seed = exp.run.seed + info.global_rank  # each process its own robots and noise
-    torch.manual_seed(seed)
-    env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
-    runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device)
-    if args.resume:
-        runner.load(args.resume)
-        print(f"resumed from {args.resume} at iteration {runner.current_learning_iteration}", flush=True)
+    created = info.is_main and not run_dir.exists()
+    try:
+        if info.is_main:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
+            print(header(exp, run_dir, args.resume), flush=True)
+        seed = exp.run.seed + info.global_rank  # each process its own robots and noise
+        torch.manual_seed(seed)
+        env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
+        runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device,
+                             verbose=args.verbose, full_log_every=args.full_log_every)
+        if resume is not None:
+            runner.load(args.resume)
+            print(f"resumed at iteration {runner.current_learning_iteration}", flush=True)
+    except BaseException:
+        if created:  # nothing was trained: leave no half-made run folder behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
     runner.learn(exp.train.max_iterations, init_at_random_ep_len=True)
     env.close()
     return runner.last_checkpoint() if info.is_main else run_dir
 
 
 if __name__ == "__main__":
-    try:
-        main(sys.argv[1:])
-    except ConfigError as err:
-        sys.exit(f"configuration error: {err}")
+    run_cli("train.py", main, sys.argv[1:])

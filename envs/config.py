@@ -89,7 +89,7 @@ class EnvCfg:
     def __post_init__(self) -> None:
         if not (self.episode_length_s > 0 and math.isfinite(self.episode_length_s)):
             raise ValueError(f"episode_length_s must be a positive number, got {self.episode_length_s}")
-        if self.joint_vel_limit <= 0:
+        if not (self.joint_vel_limit > 0 and math.isfinite(self.joint_vel_limit)):
             raise ValueError(f"joint_vel_limit must be positive, got {self.joint_vel_limit}")
         if self.observations.actor_groups and "heightmap" in self.observations.actor_groups and not self.heightmap_enabled:
             raise ValueError("observations.actor_groups contains 'heightmap' but heightmap_enabled is false; "

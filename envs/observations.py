@@ -48,10 +48,14 @@ class ProprioNoiseCfg:
     gravity: float = 0.05  # unit vector components
     # commands and the last action are the robot's own values: no noise
 
+    # upper bounds of the settings above: beyond them the actor trains on noise, not on its state
+    # (noise_level: 5x legged_gym's scales; each scale: well above any sensor's error, raw units)
+    MAX = {"noise_level": 5.0, "dof_pos": 0.5, "dof_vel": 10.0, "ang_vel": 2.0, "gravity": 0.5}
+
     def __post_init__(self) -> None:
-        for name in ("noise_level", "dof_pos", "dof_vel", "ang_vel", "gravity"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"observations.noise.{name} must be >= 0, got {getattr(self, name)}")
+        for name, high in self.MAX.items():
+            if not 0.0 <= getattr(self, name) <= high:
+                raise ValueError(f"observations.noise.{name} must lie in [0, {high}], got {getattr(self, name)}")
 
 
 @dataclass

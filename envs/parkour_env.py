@@ -448,7 +448,7 @@ class ParkourEnv(VecEnv):
             "terminations": parts,  # {fall, roll, pitch, gap}: (N,) bool, which failure ended an episode
             "success": success,
         }
-        log = {"/terrain_level": self.terrain_levels.mean()}
+        log = {"Parkour/terrain_level": self.terrain_levels.mean()}
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if len(done_ids) > 0:
             ep = self.metrics.finish(
@@ -457,14 +457,14 @@ class ParkourEnv(VecEnv):
                 row=self.terrain_rows[done_ids], col=self.terrain_cols[done_ids],
                 terrain_level=self.terrain_levels[done_ids])
             self.successes += int(success.sum())
-            log["/goals_reached"] = ep["goals_fraction"].mean()
-            log["/collision_ratio"] = ep["collision_ratio"].mean()
-            log["/success_rate"] = ep["success"].float().mean()
-            log["/fall_rate"] = ep["fell"].float().mean()
+            log["Parkour/goals_reached"] = ep["goals_fraction"].mean()
+            log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
+            log["Parkour/success_rate"] = ep["success"].float().mean()
+            log["Parkour/fall_rate"] = ep["fell"].float().mean()
             ended = self._episode_sum_rows.index_select(1, done_ids).mean(dim=1) / self.cfg.episode_length_s
             log.update(zip(self._episode_reward_keys, ended.unbind(0)))
             self.extras["episode_metrics"] = ep
-        log["/sim_failures"] = torch.tensor(float(self.sim_failures))
+        log["Parkour/sim_failures"] = torch.tensor(float(self.sim_failures))
         self.extras["log"] = log
 
         self.last_actions = self.actions.clone()

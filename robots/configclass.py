@@ -9,6 +9,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import math
+import re
 import types
 import typing
 from pathlib import Path
@@ -29,12 +31,24 @@ def load_yaml(path: str | Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"configuration file not found: {path}")
     with open(path) as f:
-        data = yaml.safe_load(f)
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"{path}: {yaml_error_text(err)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
     return data
+
+
+def yaml_error_text(err: yaml.YAMLError) -> str:
+    """'line L, column C: problem' of a YAML syntax error (1-based, as editors count), on one line."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    context = getattr(err, "context", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return f"YAML syntax error at {where}{problem}" + (f" ({context})" if context else "")
 
 
 def deep_merge(base: dict, override: dict) -> dict:
@@ -98,8 +112,15 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
             raise ConfigError(f"{where}: {value!r} is not one of {list(choices)}")
         return value
     if tp is float:
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as a string; a number was meant
+            try:
+                value = float(value)
+            except ValueError:
+                raise ConfigError(f"{where}: expected a number, got {value!r}") from None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):  # no setting of this library means anything with nan or inf
+            raise ConfigError(f"{where}: {value} is not a finite number; give a finite value")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -160,6 +181,9 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+_EXPONENT_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """Parse one `--set a.b.c=value` override; the value is read as YAML (numbers, lists, booleans)."""
     if "=" not in text:
@@ -168,7 +192,12 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     path = [p for p in key.strip().split(".") if p]
     if not path:
         raise ConfigError(f"override '{text}' has an empty key")
-    return path, yaml.safe_load(raw)
+    if _EXPONENT_NUMBER.match(raw.strip()):  # YAML 1.1 reads 1e-3 as a string; a number was meant
+        return path, float(raw)
+    try:
+        return path, yaml.safe_load(raw)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--set {text}: the value is not valid YAML ({yaml_error_text(err)})") from None
 
 
 def apply_override(data: dict, path: list[str], value: Any, source: str = "--set") -> dict:

@@ -8,7 +8,7 @@ Observation groups (all float32):
   proprio_history (N, H*P): the last H proprio frames, oldest first
   heightmap (N, M): the terrain feature broadcast over M cells plus noise
   critic (N, P + 3 + M): noise-free proprio, true v, noise-free heightmap
-extras: next_base_lin_vel (v after the step, before any reset), time_outs, log (/terrain_level, ...).
+extras: next_base_lin_vel (v after the step, before any reset), time_outs, log (Parkour/terrain_level, ...).
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ class FakeParkourEnv(VecEnv):
         extras = {
             "next_base_lin_vel": next_velocity,
             "time_outs": time_out.float(),
-            "log": {"/terrain_level": self.feature.mean(), "/goals_reached": (next_velocity[:, 0] > 0.8).float().mean(),
-                    "/collision_ratio": fell.float().mean()},
+            "log": {"Parkour/terrain_level": self.feature.mean(), "Parkour/goals_reached": (next_velocity[:, 0] > 0.8).float().mean(),
+                    "Parkour/collision_ratio": fell.float().mean()},
         }
         return self.get_observations(), reward, dones.float(), extras

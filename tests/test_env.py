@@ -65,7 +65,7 @@ def test_observation_groups_shapes_and_dims(g1):
     obs, rew, dones, extras = env.step(zeros(env))
     assert rew.shape == (3,) and dones.shape == (3,)
     assert extras["time_outs"].shape == (3,) and extras["next_base_lin_vel"].shape == (3, 3)
-    assert "/terrain_level" in extras["log"]
+    assert "Parkour/terrain_level" in extras["log"]
 
 
 def test_history_is_oldest_first_newest_last(g1):
@@ -186,7 +186,7 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     assert ep["success"].tolist() == [True] and ep["fell"].tolist() == [False]
     assert ep["goals_reached"].tolist() == [8] and float(ep["goals_fraction"][0]) == 1.0
     assert ep["reach_steps"].tolist() == [5]
-    assert extras["log"]["/success_rate"] == 1.0 and extras["log"]["/goals_reached"] == 1.0
+    assert extras["log"]["Parkour/success_rate"] == 1.0 and extras["log"]["Parkour/goals_reached"] == 1.0
     assert env.successes == 1
     records = env.pop_episode_metrics()
     assert records["success"].tolist() == [True] and records["env_id"].tolist() == [0]

@@ -25,9 +25,13 @@ def test_main_trains_and_returns_a_loadable_checkpoint(tmp_path, capsys):
     run_dir = tmp_path / "run"
     ckpt = train.main(["--robot", "h1", "--policy", "blind", "--terrain", "flat", "--num-envs", "16",
                        "--max-iterations", "2", "--seed", "3", "--run-dir", str(run_dir), *_sets(TINY)])
-    assert ckpt == run_dir / "model_1.pt"
-    printed = capsys.readouterr().out
-    assert "type: blind" in printed and "switch_period: 50" in printed
+    assert ckpt == run_dir / "model_2.pt"
+    printed = capsys.readouterr().out.splitlines()
+    # a short header (not the whole configuration, which is in config.yaml)
+    assert printed[0] == ("VB-Com training: robot h1, policy blind, terrain flat, 16 envs, device cpu, precision "
+                          "bf16, 2 iterations, seed 3")
+    assert printed[1] == f"run folder: {run_dir} (resolved configuration: {run_dir / 'config.yaml'})"
+    assert not any("switch_period" in line for line in printed)
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["run"] == {"robot": "h1", "terrain": "flat", "num_envs": 16, "device": "cpu", "seed": 3,
                             "run_dir": str(run_dir)}

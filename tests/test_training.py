@@ -44,7 +44,7 @@ def test_three_iterations_write_a_checkpoint_that_reloads_to_the_same_actions(tm
     runner = make_runner(policy=policy, log_dir=tmp_path, extra=["policy.obs_normalization=true"])
     runner.learn(3)
     ckpt_path = runner.last_checkpoint()
-    assert ckpt_path is not None and ckpt_path.name == "model_2.pt"
+    assert ckpt_path is not None and ckpt_path.name == "model_3.pt"  # named by completed iterations
     loaded = load_policy(ckpt_path)
     assert (loaded.robot, loaded.policy_type, loaded.iteration) == ("g1", policy, 3)
     assert loaded.cfg["policy"]["type"] == policy and loaded.cfg["run"]["robot"] == "g1"
@@ -90,19 +90,32 @@ def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
     assert resumed.alg.learning_rate == first.alg.learning_rate
     resumed.learn(1)
     final = resumed.last_checkpoint()
-    assert final.name == "model_2.pt"  # the third iteration has index 2
+    assert final.name == "model_3.pt"  # 3 iterations completed
     assert load_checkpoint(final)["iter"] == 3
     # Adam's step counter went on from the checkpoint's (2 iterations x 2 epochs x 2 minibatches) to 3 x 4
     steps = [s["step"].item() for s in resumed.alg.return_optimizer.state.values()]
     assert steps and all(step == 3 * 2 * 2 for step in steps)
 
 
-def test_checkpoints_every_save_interval(tmp_path):
+def test_checkpoints_every_save_interval_named_by_completed_iterations(tmp_path):
+    """5 iterations at save_interval 2: after 2 and 4 completed iterations, and the final one; no model_0."""
     runner = make_runner(log_dir=tmp_path, extra=["train.save_interval=2"])
     runner.learn(5)
     names = sorted(p.name for p in tmp_path.glob("model_*.pt"))
-    assert names == ["model_0.pt", "model_2.pt", "model_4.pt"]
-    assert load_checkpoint(tmp_path / "model_2.pt")["iter"] == 3
+    assert names == ["model_2.pt", "model_4.pt", "model_5.pt"]
+    for n in (2, 4, 5):
+        assert load_checkpoint(tmp_path / f"model_{n}.pt")["iter"] == n
+
+
+def test_final_checkpoint_on_an_interval_is_written_once(tmp_path, capsys):
+    runner = make_runner(log_dir=tmp_path, extra=["train.save_interval=2"])
+    runner.learn(4)
+    assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_2.pt", "model_4.pt"]
+    # console: a compact line per iteration, rsl-rl's full block only for the last (full_log_every 50)
+    out = capsys.readouterr().out
+    assert out.count("Learning iteration") == 1
+    compact = [line for line in out.splitlines() if line.startswith("it ")]
+    assert [line.split()[1] for line in compact] == ["1/4", "2/4", "3/4"] and all("ETA" in line for line in compact)
 
 
 @pytest.fixture(scope="module")
@@ -130,7 +143,7 @@ def test_mismatched_checkpoint_names_expected_and_found(g1_vision_checkpoint, ro
 
 DIST_SCRIPT = """
 import sys, torch
-sys.path.insert(0, {tests!r})
+sys.path[:0] = [{tests!r}, {repo!r}]  # this checkout's packages, not whichever copy is installed
 from fake_env import FakeParkourEnv
 from vbcom.config import PolicyCfg, TrainCfg, learning_dict
 from vbcom.distributed import dist_info
@@ -158,7 +171,7 @@ def _free_port() -> int:
 
 def test_torchrun_two_processes_on_cpu_stay_in_sync(tmp_path):
     script = tmp_path / "dist_train.py"
-    script.write_text(DIST_SCRIPT.format(tests=str(REPO / "tests"), log=str(tmp_path / "run"), out=str(tmp_path)))
+    script.write_text(DIST_SCRIPT.format(tests=str(REPO / "tests"), repo=str(REPO), log=str(tmp_path / "run"), out=str(tmp_path)))
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(
         [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", str(_free_port()),
@@ -169,4 +182,4 @@ def test_torchrun_two_processes_on_cpu_stay_in_sync(tmp_path):
     p0, p1 = torch.load(tmp_path / "params_0.pt"), torch.load(tmp_path / "params_1.pt")
     # different envs and seeds per process, yet identical weights and normalisers after training
     torch.testing.assert_close(p0, p1)
-    assert (tmp_path / "run" / "model_1.pt").is_file()  # only rank 0 writes checkpoints
+    assert (tmp_path / "run" / "model_2.pt").is_file()  # only rank 0 writes checkpoints

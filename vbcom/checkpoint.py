@@ -53,16 +53,36 @@ def save_checkpoint(path: str | Path, state: dict, config: dict, meta: dict, ite
     return path
 
 
+class NotACheckpointError(ValueError):
+    """A file that is missing, truncated, not a torch file, or a torch file that is no VB-Com checkpoint."""
+
+
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
+    """Read a checkpoint with `weights_only=True`: tensors and plain data only, so a file cannot run code."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        raise NotACheckpointError(f"checkpoint not found: {path}" + (" (a directory)" if path.is_dir() else ""))
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # truncated zip, garbage, a pickle with code in it: all "not ours"
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} ({type(err).__name__})") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointMismatchError(f"{path}: not a VB-Com checkpoint (format expected {CHECKPOINT_FORMAT!r}, "
-                                      f"found {found!r})")
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} (format expected "
+                                  f"{CHECKPOINT_FORMAT!r}, found {found!r})")
+    missing = [k for k in ("iter", "config", "meta", "actor_state_dict") if k not in ckpt]
+    if missing:
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} (missing {missing})")
     return ckpt
+
+
+def check_kind(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<checkpoint>") -> None:
+    """Refuse a checkpoint of another robot or policy type before any env is built (a cheap --resume check)."""
+    found = ckpt["meta"]
+    problems = [f"{key} {found.get(key)!r}, expected {want!r}" for key, want in
+                (("robot", robot), ("policy_type", policy_type)) if found.get(key) != want]
+    if problems:
+        raise CheckpointMismatchError(f"checkpoint {path} was trained for another run: " + "; ".join(problems))
 
 
 def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<checkpoint>") -> None:

@@ -27,6 +27,25 @@ from robots.configclass import (
 
 CFG_DIR = Path(__file__).resolve().parents[1] / "cfg"
 POLICY_TYPES = ("vision", "blind", "noisy")
+# the names rsl_rl.utils.resolve_nn_activation knows (checked here, before any network is built)
+ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish",
+               "identity")
+
+
+def _check_unit_interval(name: str, value: float) -> None:
+    """Discount-like factors: gamma 1.5 would make returns diverge, 0 would ignore the future."""
+    if not 0.0 < value <= 1.0:
+        raise ValueError(f"{name} must lie in (0, 1], got {value}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+
+
+def _check_non_negative(name: str, value: float) -> None:
+    if not value >= 0:
+        raise ValueError(f"{name} must be >= 0, got {value}")
 
 
 @dataclass
@@ -48,6 +67,17 @@ class AlgorithmCfg:
     desired_kl: float = 0.01
     normalize_advantage_per_mini_batch: bool = False
 
+    def __post_init__(self) -> None:
+        for name in ("num_learning_epochs", "num_mini_batches"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"algorithm.{name} must be >= 1, got {getattr(self, name)}")
+        _check_unit_interval("algorithm.gamma", self.gamma)
+        _check_unit_interval("algorithm.lam", self.lam)
+        for name in ("learning_rate", "clip_param", "max_grad_norm", "desired_kl"):
+            _check_positive(f"algorithm.{name}", getattr(self, name))
+        for name in ("value_loss_coef", "entropy_coef"):
+            _check_non_negative(f"algorithm.{name}", getattr(self, name))
+
 
 @dataclass
 class EstimatorCfg:
@@ -67,6 +97,9 @@ class EstimatorCfg:
             raise ValueError(f"num_learning_epochs must be >= 1, got {self.num_learning_epochs}")
         if self.switch_period < 0:
             raise ValueError(f"switch_period must be >= 0, got {self.switch_period}")
+        _check_unit_interval("estimators.lam", self.lam)
+        for name in ("velocity_learning_rate", "return_learning_rate", "max_grad_norm"):
+            _check_positive(f"estimators.{name}", getattr(self, name))
 
 
 @dataclass
@@ -107,6 +140,16 @@ class PolicyCfg:
     init_noise_std: float = 0.3  # see cfg/policy/*.yaml: rsl-rl's 1.0 left every clipped reward at 0
     obs_normalization: bool = False
 
+    def __post_init__(self) -> None:
+        for name in ("actor_hidden_dims", "critic_hidden_dims", "terrain_encoder_dims", "velocity_estimator_dims",
+                     "return_estimator_dims"):
+            dims = getattr(self, name)
+            if not dims or any(d < 1 for d in dims):
+                raise ValueError(f"{name} must be a non-empty list of layer widths >= 1, got {dims}")
+        if self.activation.lower() not in ACTIVATIONS:
+            raise ValueError(f"unknown activation '{self.activation}'; valid: {list(ACTIVATIONS)}")
+        _check_positive("init_noise_std", self.init_noise_std)
+
     @property
     def uses_heightmap(self) -> bool:
         return self.type != "blind"
@@ -126,6 +169,10 @@ class RunCfg:
     def __post_init__(self) -> None:
         if self.num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
+        if self.seed < 0:  # numpy's generators refuse negative seeds
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.device not in ("cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ValueError(f"unknown device '{self.device}'; valid: cpu, cuda, cuda:<index>")
 
 
 @dataclass
@@ -223,10 +270,20 @@ def experiment_from_dict(resolved: dict, source: str = "<resolved configuration>
         env=from_dict(_env_cfg_class(), resolved["env"], f"{source}: env"),
         robot=from_dict(_robot_cfg_class(), resolved["robot"], f"{source}: robot"),
     )
+    _check_reward_terms(exp.robot.reward_weights, f"{source}: robot.reward_weights")
     if exp.robot.name != run.robot:
         raise ConfigError(f"{source}: robot.name '{exp.robot.name}' differs from run.robot '{run.robot}'; "
                           "choose the robot with --robot")
     return exp
+
+
+def _check_reward_terms(weights: dict, source: str) -> None:
+    """Every weighted reward term must exist in envs' REWARDS registry (a typo would silently weigh nothing)."""
+    from envs.rewards import REWARDS
+
+    unknown = sorted(set(weights) - set(REWARDS))
+    if unknown:
+        raise ConfigError(f"{source}: unknown reward term(s) {unknown}; valid terms: {sorted(REWARDS)}")
 
 
 def learning_dict(train: TrainCfg, policy: PolicyCfg, **run: Any) -> dict:

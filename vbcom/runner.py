@@ -8,13 +8,18 @@ Differences from rsl-rl's OnPolicyRunner:
 - resume checks robot, policy type and observation sizes against the configuration;
 - multi-process training on CPU (gloo) as well as CUDA (nccl).
 Logged to TensorBoard by rsl-rl's Logger: Train/mean_reward, Train/mean_episode_length, the env's
-extras["log"] entries (/terrain_level, /goals_reached, /collision_ratio, ...), Loss/velocity_estimator,
+extras["log"] entries (Parkour/terrain_level, Parkour/goals_reached, Parkour/collision_ratio, ...), Loss/velocity_estimator,
 Loss/return_estimator, the PPO losses and Perf/collection_time, Perf/learning_time.
 """
 from __future__ import annotations
 
+import contextlib
+import datetime
+import io
+import statistics
 from pathlib import Path
 
+import torch
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
@@ -56,7 +61,11 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg) -> dict:
 class VBComRunner(OnPolicyRunner):
     """See module docstring. `resolved` is the experiment dict (sections run, train, policy, and env/robot)."""
 
-    def __init__(self, env: VecEnv, resolved: dict, log_dir: str | Path | None = None, device: str = "cpu") -> None:
+    def __init__(self, env: VecEnv, resolved: dict, log_dir: str | Path | None = None, device: str = "cpu",
+                 verbose: bool = False, full_log_every: int = 50) -> None:
+        if full_log_every < 1:
+            raise ValueError(f"full_log_every must be >= 1, got {full_log_every}")
+        self.verbose, self.full_log_every = verbose, full_log_every
         self.resolved = resolved
         self.train_cfg = from_dict(TrainCfg, resolved["train"], "configuration: train")
         self.policy_cfg = from_dict(PolicyCfg, resolved["policy"], "configuration: policy")
@@ -65,6 +74,40 @@ class VBComRunner(OnPolicyRunner):
                          str(log_dir) if log_dir is not None else None, device)
         self.obs_dims = ObsDims.from_obs(self.env.get_observations(), self.env.num_actions)
         self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)
+        self._full_log = self.logger.log
+        self.logger.log = self._log
+
+    def _log(self, *, it: int, start_it: int, total_it: int, **kw) -> None:
+        """rsl-rl's Logger writes TensorBoard as before; the console gets one compact line per iteration
+        and rsl-rl's full block only every `full_log_every` iterations, the last one, or with `verbose`."""
+        lg = self.logger
+        goals = [float(torch.as_tensor(ep[k], dtype=torch.float32).mean()) for ep in lg.ep_extras for k in ep if k.endswith("goals_reached")]
+        level = [float(torch.as_tensor(ep[k], dtype=torch.float32).mean()) for ep in lg.ep_extras for k in ep if k.endswith("terrain_level")]
+        done = it + 1
+        full = self.verbose or done % self.full_log_every == 0 or done == total_it
+        block = io.StringIO()
+        with contextlib.redirect_stdout(block):
+            self._full_log(it=it, start_it=start_it, total_it=total_it, **kw)
+        if lg.writer is None:  # not the main process: rsl-rl prints nothing either
+            return
+        if done % self.train_cfg.save_interval == 0 and self._saved_at != done:
+            self._saved_at = done
+            path = Path(lg.log_dir) / f"model_{done}.pt"
+            save_checkpoint(path, self.alg.save(), self.resolved, self.meta, done, None)
+            lg.save_model(str(path), done)
+        if full:
+            print(block.getvalue(), end="", flush=True)
+            return
+        eta = lg.tot_time / (done - start_it) * (total_it - done)
+        fields = [f"it {done}/{total_it}"]
+        if len(lg.rewbuffer):
+            fields += [f"reward {statistics.mean(lg.rewbuffer):.2f}", f"ep len {statistics.mean(lg.lenbuffer):.0f}"]
+        if level:
+            fields.append(f"terrain {statistics.mean(level):.2f}")
+        if goals:
+            fields.append(f"goals {100 * statistics.mean(goals):.0f} %")
+        fields += [f"{kw['collect_time'] + kw['learn_time']:.1f} s/it", f"ETA {datetime.timedelta(seconds=int(eta))}"]
+        print("  ".join(fields), flush=True)
 
     def _configure_multi_gpu(self) -> None:
         """Replace rsl-rl's CUDA-only set-up: gloo on CPU, nccl on CUDA, one env batch per process."""
@@ -87,6 +130,8 @@ class VBComRunner(OnPolicyRunner):
         if num_learning_iterations < 1:
             raise ValueError(f"num_learning_iterations must be >= 1, got {num_learning_iterations}")
         self._in_learn = True
+        self._final_iteration = self.current_learning_iteration + num_learning_iterations
+        self._saved_at = None
         try:
             super().learn(num_learning_iterations, init_at_random_ep_len)
         finally:
@@ -94,6 +139,17 @@ class VBComRunner(OnPolicyRunner):
         self.current_learning_iteration += 1  # now the index of the next iteration to run
 
     def save(self, path: str | Path, infos: dict | None = None) -> None:
+        """Inside learn(), files are named by completed iterations (model_25.pt holds 25 iterations) and
+        written every `save_interval` completed iterations (from `_log`) plus once at the end, never
+        model_0.pt; rsl-rl names them by the index of the last iteration and saves at index 0.
+        Outside learn(), `path` is used as given."""
+        path = Path(path)
+        if self._in_learn:
+            done = self.iterations_done
+            if done != self._final_iteration or self._saved_at == done:
+                return  # rsl-rl's own interval save (index-based), or the end already saved
+            path = path.with_name(f"model_{done}.pt")
+            self._saved_at = done
         save_checkpoint(path, self.alg.save(), self.resolved, self.meta, self.iterations_done, infos)
         self.logger.save_model(str(path), self.iterations_done)
 

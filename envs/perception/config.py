@@ -58,5 +58,8 @@ class PerceptionCfg:
         check_noise("gaussian", self.curriculum_max_level)
         if not (0.0 <= self.curriculum_start < 1.0):
             raise ValueError(f"curriculum_start {self.curriculum_start} must lie in [0, 1)")
-        if self.noise_scale_m < 0.0 or self.max_delay_s < 0.0:
-            raise ValueError("noise_scale_m and max_delay_s must be >= 0")
+        # at noise_scale_m 2 m a level-1 noise already hides every 0.1-0.4 m feature; more is never meaningful
+        if not 0.0 <= self.noise_scale_m <= 2.0:
+            raise ValueError(f"perception.noise_scale_m must lie in [0, 2] m, got {self.noise_scale_m}")
+        if self.max_delay_s < 0.0:
+            raise ValueError(f"perception.max_delay_s must be >= 0, got {self.max_delay_s}")

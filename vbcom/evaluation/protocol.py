@@ -60,12 +60,27 @@ class EvalCfg:
             raise ValueError(f"repeats and episodes must be >= 1, got {self.repeats}, {self.episodes}")
         if not (self.methods and self.noises and self.levels and self.terrains):
             raise ValueError("methods, noises, levels and terrains must each name at least one entry")
-        if len(self.late_obstacle_size) != 3:
-            raise ValueError("late_obstacle_size must be [x, y, z] in m")
+        if len(self.late_obstacle_size) != 3 or not all(v > 0 for v in self.late_obstacle_size):
+            raise ValueError(f"late_obstacle_size must be [x, y, z] > 0 in m, got {self.late_obstacle_size}")
+        if self.late_obstacle_step is not None and self.late_obstacle_step < 1:
+            raise ValueError(f"late_obstacle_step must be >= 1 (policy steps after the reset), got "
+                             f"{self.late_obstacle_step}; leave it out (null) for no late obstacle")
+        if not self.late_obstacle_distance > 0:
+            raise ValueError(f"late_obstacle_distance must be > 0 m, got {self.late_obstacle_distance}")
+        if self.max_episode_s is not None and not self.max_episode_s > 0:
+            raise ValueError(f"max_episode_s must be > 0 s, got {self.max_episode_s}")
+        if self.trace_steps < 1:
+            raise ValueError(f"trace_steps must be >= 1, got {self.trace_steps}")
 
 
-def load_eval_cfg(path: str | Path, overrides: dict | None = None) -> EvalCfg:
-    """EvalCfg from a YAML file, with `overrides` (CLI values) replacing its keys."""
+def load_eval_cfg(path: str | Path, overrides: dict | None = None, sources: dict | None = None) -> EvalCfg:
+    """EvalCfg from a YAML file, with `overrides` (CLI values) replacing its keys.
+
+    An error names where the bad value came from: the file for its own values, `sources[key]` (e.g.
+    '--levels') for an override, so that a bad command-line value is never blamed on the file."""
     data = load_yaml(path)
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    return from_dict(EvalCfg, data, str(path))
+    from_dict(EvalCfg, data, str(path))  # the file alone must be valid
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    for key, value in given.items():  # each override on its own, so the error names its option
+        from_dict(EvalCfg, {**data, key: value}, (sources or {}).get(key, f"override {key}"))
+    return from_dict(EvalCfg, {**data, **given}, f"{path} with the command line's values")
