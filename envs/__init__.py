@@ -31,6 +31,22 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
+def _register_gymnasium_ids() -> None:
+    """gymnasium.make("VBCom/G1Parkour-v0") and "VBCom/H1Parkour-v0" (the class loads only on make)."""
+    try:
+        from gymnasium.envs.registration import register, registry
+    except ImportError:  # gymnasium is a dependency; without it only the ids are missing
+        return
+    for robot in ("g1", "h1"):
+        env_id = f"VBCom/{robot.upper()}Parkour-v0"
+        if env_id not in registry:
+            register(id=env_id, entry_point="envs.gym_env:ParkourGymEnv", kwargs={"robot": robot},
+                     disable_env_checker=False)
+
+
+_register_gymnasium_ids()
+
+
 def __getattr__(name: str):
     if name not in _EXPORTS:
         raise AttributeError(f"module 'envs' has no attribute '{name}'; exported: {__all__}")
