@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
     p.add_argument("--export", help="also write the composite (vision + blind) as one TorchScript file here")
+    p.add_argument("--export-batch", type=int, default=1, metavar="N",
+                   help="robots the exported composite runs at once (its switching state is per robot; default 1); "
+                        "the file records it with the input sizes (vbcom.export.exported_meta)")
     p.add_argument("--calibrate-guard", action="store_true",
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
                         "joint speed on the evaluation terrains, clean perception) and exit")
@@ -193,6 +196,8 @@ def main(argv=None) -> dict:
     out = check_creatable_dir(args.out, "--out")
     if args.export:
         check_creatable_file(args.export, "--export")
+        if args.export_batch < 1:
+            raise ValueError(f"--export-batch {args.export_batch}: must be >= 1 (robots per call)")
         if not (args.vision and args.blind):
             raise ValueError("--export needs --vision and --blind")
     for role in ("vision", "blind", "noisy"):
@@ -209,8 +214,13 @@ def main(argv=None) -> dict:
         from vbcom.export import export_vbcom
         from vbcom.vbcom_policy import VBComPolicy
 
-        paths["export"] = export_vbcom(VBComPolicy.from_loaded(shared["vision"], shared["blind"], **rule),
-                                       args.export)
+        vision = shared["vision"]
+        dims = vision.obs_dims
+        meta = {"robot": vision.robot, "proprio": dims.proprio, "proprio_history": dims.proprio_history,
+                "heightmap": dims.heightmap, "num_actions": dims.num_actions,
+                "vision_checkpoint": str(vision.path), "blind_checkpoint": str(shared["blind"].path)}
+        policy = VBComPolicy.from_loaded(vision, shared["blind"], num_envs=args.export_batch, **rule)
+        paths["export"] = export_vbcom(policy, args.export, meta)
     make_env, env_cfg = _env_factory(shared, specs, cfg)
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
     num_goals = env_cfg.terrain.num_goals

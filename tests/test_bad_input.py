@@ -181,6 +181,7 @@ def _play(ckpts, out, *extra):
     (["--max-joint-speed", "-3"], ["--max-joint-speed -3.0", "positive"]),
     (["--ablation", "beta"], ["--ablation", "invalid choice: 'beta'", "'alpha'"]),
     (["--alpha", "0.5", "--no-threshold"], ["--alpha and --no-threshold contradict"]),
+    (["--export", "x.pt", "--export-batch", "0"], ["--export-batch 0", ">= 1"]),
 ])
 def test_play_bad_option_is_one_line(tmp_path, capsys, ckpts, extra, fragments):
     code, lines = _run("play.py", _play(ckpts, tmp_path / "out", *extra), capsys)

@@ -196,3 +196,20 @@ def test_evaluation_env_has_no_training_noise_on_the_proprioception():
     assert env_cfg.observations.noise.enabled is False
     assert env_cfg.observations.noise.dof_vel == 1.5 and env_cfg.perception.mode == "eval"
     assert trained["observations"]["noise"]["enabled"] is True  # the checkpoint's configuration is left as it is
+
+
+def test_export_records_batch_and_input_sizes(checkpoints, tmp_path):
+    """--export-batch 3: the file runs 3 robots at once and records the sizes a deployer needs."""
+    from vbcom.export import exported_meta, load_exported
+
+    path = tmp_path / "vbcom.pt"
+    play.main(_args(checkpoints, tmp_path / "out", "--methods", "vision", "--levels", "0", "--export", str(path),
+                    "--export-batch", "3"))
+    p = 3 + 3 * 20 + 6  # commands, q, qd, ang vel, gravity, last action of G1's 20 joints
+    meta = exported_meta(path)
+    assert {k: meta[k] for k in ("batch_size", "proprio", "proprio_history", "heightmap", "num_actions", "robot")} == \
+        {"batch_size": 3, "proprio": p, "proprio_history": 10 * p, "heightmap": 25 * 15, "num_actions": 20, "robot": "g1"}
+    scripted = load_exported(path)
+    with torch.no_grad():
+        action = scripted(torch.zeros(3, p), torch.zeros(3, 10 * p), torch.zeros(3, 25 * 15))
+    assert action.shape == (3, 20)

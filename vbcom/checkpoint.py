@@ -147,3 +147,17 @@ def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
         actor=actor.to(device).eval(),
         return_estimator=return_estimator.to(device).eval(),
     )
+
+
+def env_from_checkpoint(checkpoint: str | Path | LoadedPolicy, num_envs: int = 1, device: str = "cpu", seed: int = 0):
+    """The ParkourEnv a checkpoint was trained in (its robot and resolved env configuration), for a
+    notebook or a quick look: `env = env_from_checkpoint("runs/g1_vision/model_3000.pt", num_envs=4)`."""
+    from envs.config import EnvCfg
+    from envs.parkour_env import ParkourEnv
+    from robots.configclass import from_dict
+    from robots.robot_cfg import RobotCfg
+
+    cfg = checkpoint.cfg if isinstance(checkpoint, LoadedPolicy) else load_checkpoint(checkpoint)["config"]
+    env_cfg = from_dict(EnvCfg, cfg["env"], f"{getattr(checkpoint, 'path', checkpoint)}: config.env")
+    robot = from_dict(RobotCfg, cfg["robot"], f"{getattr(checkpoint, 'path', checkpoint)}: config.robot")
+    return ParkourEnv(env_cfg, robot, num_envs=num_envs, device=device, seed=seed)

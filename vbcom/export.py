@@ -1,9 +1,15 @@
 """Export the whole VB-Com composite (both actors, both estimators, the switching rule and its state) as
 one TorchScript file, the deployable unit: `forward(proprio, proprio_history, heightmap) -> action`,
-`reset(env_ids)` and `diagnostics()` behave exactly as in the Python `VBComPolicy`."""
+`reset(env_ids)` and `diagnostics()` behave exactly as in the Python `VBComPolicy`.
+
+The switching rule keeps per-robot state, so the batch size is fixed when the composite is built
+(`VBComPolicy(num_envs=...)`, `play.py --export-batch N`). The file records it with the input sizes
+in `vbcom_meta.json` (read it with `exported_meta(path)`): batch, proprio, proprio_history and
+heightmap widths, the number of actions, robot and the checkpoints it came from."""
 from __future__ import annotations
 
 import copy
+import json
 import warnings
 from pathlib import Path
 
@@ -19,12 +25,26 @@ def script_vbcom(policy: VBComPolicy) -> torch.jit.ScriptModule:
         return torch.jit.script(copy.deepcopy(policy).eval())
 
 
-def export_vbcom(policy: VBComPolicy, path: str | Path) -> Path:
-    """Write the composite to `path` (one .pt TorchScript file) and return the path."""
+META_FILE = "vbcom_meta.json"
+
+
+def export_vbcom(policy: VBComPolicy, path: str | Path, meta: dict | None = None) -> Path:
+    """Write the composite to `path` (one .pt TorchScript file) and return the path; `meta` (input sizes,
+    robot, ...) is stored beside the code as vbcom_meta.json, with the batch size added."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    script_vbcom(policy).save(str(path))
+    info = {"batch_size": int(policy.rule.use_vision.shape[0]), **(meta or {})}
+    script_vbcom(policy).save(str(path), _extra_files={META_FILE: json.dumps(info, sort_keys=True)})
     return path
+
+
+def exported_meta(path: str | Path) -> dict:
+    """The sizes recorded in an exported file ({} for files written before they were recorded)."""
+    files = {META_FILE: ""}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.jit.load(str(path), map_location="cpu", _extra_files=files)
+    return json.loads(files[META_FILE]) if files[META_FILE] else {}
 
 
 def load_exported(path: str | Path, device: str = "cpu") -> torch.jit.ScriptModule:
