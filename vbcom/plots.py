@@ -37,6 +37,31 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+PERCENT_METRICS = ("goals_completed", "collision_steps")
+
+
+def _sane_limits(ax, values, percent: bool) -> None:
+    """A readable y range when every value is (nearly) the same, e.g. all 0 %: matplotlib would zoom
+    into +-0.04 around it. Percent axes show at least 0..10 %, others at least +-1 around the value."""
+    vals = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    if vals.size == 0:
+        return
+    low, high = float(vals.min()), float(vals.max())
+    if high - low > 1e-9:
+        return
+    if percent:
+        ax.set_ylim(0.0, max(10.0, 1.2 * high))
+    else:
+        ax.set_ylim(low - 1.0, high + 1.0)
+
+
+def pretty_tag(tag: str) -> str:
+    """'Loss/return_estimator' -> 'return estimator loss', 'Parkour/terrain_level' -> 'terrain level'."""
+    group, _, name = tag.rpartition("/")
+    name = name.replace("_", " ")
+    return f"{name} loss" if group.lower() == "loss" else name
+
+
 def pick_trace(results: list[SettingResult], steps: int) -> Optional[tuple[dict, str]]:
     """A window of `steps` steps from the VB-Com episode with the most switches (highest noise level first),
     starting shortly before its first switch to blind. None when no VB-Com trace was recorded."""
@@ -81,23 +106,35 @@ def plot_returns(results: list[SettingResult], path: Path, steps: int, dt: float
 
 
 def plot_noise_levels(results: list[SettingResult], path: Path, num_goals: int) -> Path:
-    """Goals completed and collision steps against noise level, per method (pooled over noise types)."""
+    """Goals completed and collision steps against noise level, per method (pooled over noise types).
+    With a single evaluated level the x axis has nothing to show: bars per method instead."""
     stats = grouped_metrics(results, lambda r: (r.label, r.level), num_goals)
     labels = list(dict.fromkeys(k[0] for k in stats))
+    levels = sorted({k[1] for k in stats if k[1] is not None})
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, metric in zip(axes, ("goals_completed", "collision_steps")):
-        for label in labels:
-            pts = sorted((lv, m[metric]) for (lb, lv), m in stats.items() if lb == label and lv is not None)
-            flat = [m[metric] for (lb, lv), m in stats.items() if lb == label and lv is None]
-            if pts:
-                lv, ms = zip(*pts)
-                ax.errorbar(100 * np.array(lv), [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o",
-                            capsize=3, label=label)
-            elif flat:  # no heightmap: one value for every level
-                ax.axhline(flat[0][0], linestyle="--", label=f"{label} (no heightmap)", color="tab:gray")
-        ax.set_xlabel("noise level (%)")
+    for ax, metric in zip(axes, PERCENT_METRICS):
+        shown = []
+        if len(levels) <= 1:
+            vals = [next((m[metric] for (lb, lv), m in stats.items() if lb == label), (np.nan, 0.0)) for label in labels]
+            ax.bar(labels, [v[0] for v in vals], yerr=[v[1] for v in vals], capsize=3, color="tab:blue")
+            shown = [v[0] + v[1] for v in vals]
+            ax.set_xlabel(f"method (noise level {round(100 * levels[0]) if levels else 0}%)")
+        else:
+            for label in labels:
+                pts = sorted((lv, m[metric]) for (lb, lv), m in stats.items() if lb == label and lv is not None)
+                flat = [m[metric] for (lb, lv), m in stats.items() if lb == label and lv is None]
+                if pts:
+                    lv, ms = zip(*pts)
+                    ax.errorbar(100 * np.array(lv), [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o",
+                                capsize=3, label=label)
+                    shown += [m[0] for m in ms]
+                elif flat:  # no heightmap: one value for every level
+                    ax.axhline(flat[0][0], linestyle="--", label=f"{label} (no heightmap)", color="tab:gray")
+                    shown.append(flat[0][0])
+            ax.set_xlabel("noise level (%)")
+            ax.legend(fontsize=8)
         ax.set_ylabel(METRIC_TITLES[metric])
-        ax.legend(fontsize=8)
+        _sane_limits(ax, shown, percent=True)
     return _save(fig, path)
 
 
@@ -116,6 +153,8 @@ def plot_terrains(results: list[SettingResult], path: Path, num_goals: int) -> P
                capsize=3, label=label)
     ax.set_xticks(np.arange(len(terrains)) + width * (len(labels) - 1) / 2, terrains)
     ax.set_ylabel(METRIC_TITLES["goals_completed"])
+    _sane_limits(ax, [v[0] for t in terrains for v in [stats.get((t, lb), {"goals_completed": (np.nan, 0)})
+                                                       ["goals_completed"] for lb in labels]], percent=True)
     ax.set_title(f"per terrain, noise level {round(100 * (top or 0))}%", fontsize=9)
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -129,15 +168,22 @@ def plot_ablation(results: list[SettingResult], path: Path, num_goals: int, titl
     for ax, metric in zip(axes, ABLATION_METRICS):
         ax.bar(names, [stats[n][metric][0] for n in names], yerr=[stats[n][metric][1] for n in names], capsize=3)
         ax.set_title(METRIC_TITLES[metric], fontsize=9)
+        ax.set_ylabel(METRIC_TITLES[metric])
+        _sane_limits(ax, [stats[n][metric][0] for n in names], percent=metric in PERCENT_METRICS)
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
 
 
+TAG_YLABELS = {"terrain_level": "mean terrain level (0 = easiest, 1 = hardest)",
+               "return_estimator": "return estimator loss (MSE)", "goals_reached": "goals reached (fraction)",
+               "velocity_estimator": "velocity estimator loss (MSE)", "mean_reward": "mean episode reward"}
+
+
 def plot_training_curves(log_dirs: dict[str, Path], path: Path,
                          tags=("terrain_level", "return_estimator")) -> Optional[Path]:
     """Scalars whose TensorBoard tag contains each of `tags` (e.g. terrain level, estimator loss), one line
-    per run (label -> log dir). None when no matching scalar was found."""
+    per run (label -> log dir), titled and labelled in words. None when no matching scalar was found."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     series = {tag: {} for tag in tags}
@@ -148,15 +194,17 @@ def plot_training_curves(log_dirs: dict[str, Path], path: Path,
             for tag in tags:
                 if tag in name.lower():
                     events = acc.Scalars(name)
-                    series[tag][f"{label}: {name}"] = ([e.step for e in events], [e.value for e in events])
+                    series[tag][f"{label}: {pretty_tag(name)}"] = ([e.step for e in events], [e.value for e in events])
     if not any(series.values()):
         return None
     fig, axes = plt.subplots(1, len(tags), figsize=(6 * len(tags), 4), squeeze=False)
     for ax, tag in zip(axes[0], tags):
         for name, (x, y) in series[tag].items():
-            ax.plot(x, y, label=name)
+            ax.plot(x, y, label=name, marker="o" if len(x) == 1 else None)
         ax.set_xlabel("iteration")
-        ax.set_title(tag, fontsize=9)
+        ax.set_ylabel(TAG_YLABELS.get(tag, tag.replace("_", " ")))
+        ax.set_title(pretty_tag(tag), fontsize=9)
         if series[tag]:
             ax.legend(fontsize=7)
+            _sane_limits(ax, [v for _, y in series[tag].values() for v in y], percent=False)
     return _save(fig, path)

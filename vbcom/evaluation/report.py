@@ -106,9 +106,12 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
         title = {"alpha": "Threshold", "period": "Return estimator"}.get(ablation, ablation)
         parts += [f"## Ablation: {ablation}", "", ablation_table(results, num_goals, title), ""]
     else:
-        parts += ["## Table I (pooled over noise types and terrains)", "", table_one(results, num_goals), ""]
-        for n in noises:
-            parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
+        if len(noises) == 1:  # the pooled table IS the table of that noise type: print it once
+            parts += [f"## Table I (noise type: {noises[0]}; pooled over terrains)", "", table_one(results, num_goals), ""]
+        else:
+            parts += ["## Table I (pooled over noise types and terrains)", "", table_one(results, num_goals), ""]
+            for n in noises:
+                parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
     paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
     paths["table"].write_text("\n".join(parts))
     rows = per_setting_rows(results, num_goals)
