@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--export-batch", type=int, default=1, metavar="N",
                    help="robots the exported composite runs at once (its switching state is per robot; default 1); "
                         "the file records it with the input sizes (vbcom.export.exported_meta)")
+    p.add_argument("--video", metavar="PATH", help="also write an MP4 or GIF of a few robots of one setting "
+                   "(the first method, terrain and noise type at the highest level), labelled with the acting policy")
+    p.add_argument("--video-robots", type=int, default=3, metavar="K", help="robots side by side in --video (3)")
     p.add_argument("--calibrate-guard", action="store_true",
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
                         "joint speed on the evaluation terrains, clean perception) and exit")
@@ -200,6 +203,17 @@ def main(argv=None) -> dict:
             raise ValueError(f"--export-batch {args.export_batch}: must be >= 1 (robots per call)")
         if not (args.vision and args.blind):
             raise ValueError("--export needs --vision and --blind")
+    if args.video:
+        if Path(args.video).suffix.lower() not in (".mp4", ".gif"):
+            raise ValueError(f"--video {args.video}: give a .mp4 or .gif file name")
+        check_creatable_file(args.video, "--video")
+        if args.video_robots < 1:
+            raise ValueError(f"--video-robots {args.video_robots}: must be >= 1")
+        from envs.render import render_unavailable_reason
+
+        reason = render_unavailable_reason()
+        if reason:
+            raise ValueError(f"--video {args.video}: {reason}")
     for role in ("vision", "blind", "noisy"):
         if getattr(args, role):
             check_readable_file(getattr(args, role), f"--{role}")
@@ -236,6 +250,12 @@ def main(argv=None) -> dict:
     else:
         paths["fig_noise"] = plots.plot_noise_levels(results, figs / "noise_levels.png", num_goals)
         paths["fig_terrains"] = plots.plot_terrains(results, figs / "terrains.png", num_goals)
+    if args.video:
+        from vbcom.evaluation.video import record_setting
+
+        level = max(cfg.levels)
+        paths["video"] = record_setting(make_env, specs[0], shared, cfg, cfg.terrains[0], cfg.noises[0], level,
+                                        args.video, robots=min(args.video_robots, cfg.episodes))
     fig = plots.plot_returns(results, figs / "returns.png", cfg.trace_steps, dt)
     if fig is not None:
         paths["fig_returns"] = fig

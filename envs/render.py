@@ -43,6 +43,16 @@ def _make_gl_context(width: int, height: int):
     )
 
 
+def render_unavailable_reason() -> str | None:
+    """None when an offscreen OpenGL context can be made here, else why not (for checks before work)."""
+    try:
+        ctx = _make_gl_context(16, 16)
+    except RenderUnavailable as err:
+        return str(err)
+    ctx.free()
+    return None
+
+
 class RobotRenderer:
     """Renders simulation `sim` of `backend` from a camera that follows body `track_body`."""
 

@@ -3,6 +3,7 @@ bad input. Episodes are cut to a fraction of a second to keep the suite fast."""
 import csv
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -213,3 +214,27 @@ def test_export_records_batch_and_input_sizes(checkpoints, tmp_path):
     with torch.no_grad():
         action = scripted(torch.zeros(3, p), torch.zeros(3, 10 * p), torch.zeros(3, 25 * 15))
     assert action.shape == (3, 20)
+
+
+def test_video_of_a_few_robots_labelled_with_the_acting_policy(checkpoints, tmp_path):
+    from envs.render import render_unavailable_reason
+
+    reason = render_unavailable_reason()
+    if reason:
+        pytest.skip(f"rendering unavailable here: {reason}")
+    import imageio.v2 as imageio
+
+    res = play.main(_args(checkpoints, tmp_path / "out", "--methods", "vbcom", "--levels", "1.0",
+                          "--video", str(tmp_path / "v.gif"), "--video-robots", "2"))
+    frames = imageio.mimread(res["paths"]["video"])
+    # 0.4 s episodes at 50 Hz: at most 20 steps; two 320 x 240 robots side by side
+    assert 1 <= len(frames) <= 20 and frames[0].shape[:2] == (240, 640)
+    # the label band is the acting policy's colour (vision blue, blind orange; GIF quantisation: +-30)
+    band = np.asarray(frames[0])[:16, :320, :3].reshape(-1, 3).astype(int)
+    near = [np.abs(band - colour).max(axis=1) < 30 for colour in ((40, 110, 220), (230, 120, 30))]
+    assert max(m.mean() for m in near) > 0.5
+
+
+def test_video_needs_a_video_file_name(checkpoints, tmp_path):
+    with pytest.raises(ValueError, match="--video .*x.avi: give a .mp4 or .gif file name"):
+        play.main(_args(checkpoints, tmp_path / "out", "--video", str(tmp_path / "x.avi")))
