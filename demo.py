@@ -22,9 +22,12 @@ BANNER = ("SMOKE run: policies trained for only a few iterations (untrained); th
 def train_policy(kind: str, out: Path, iterations: int, num_envs: int, seed: int) -> Path:
     import train
 
+    # update_threads=1: the demo's update must not collapse when other work shares the 2 cores (issue 8
+    # measured 18.6 s per iteration with every core requested under load, 3.7 s with one thread)
     return train.main(["--robot", "g1", "--policy", kind, "--num-envs", str(num_envs),
                        "--max-iterations", str(iterations), "--seed", str(seed), "--run-dir", str(out / kind),
-                       "--set", "train.save_interval=1000"])
+                       "--set", "train.save_interval=1000", "--set", "train.update_threads=1",
+                       "--full-log-every", str(iterations)])
 
 
 def main(argv=None) -> dict:

@@ -98,8 +98,9 @@ class EstimatorCfg:
         if self.switch_period < 0:
             raise ValueError(f"switch_period must be >= 0, got {self.switch_period}")
         _check_unit_interval("estimators.lam", self.lam)
-        for name in ("velocity_learning_rate", "return_learning_rate", "max_grad_norm"):
-            _check_positive(f"estimators.{name}", getattr(self, name))
+        _check_positive("estimators.max_grad_norm", self.max_grad_norm)
+        for name in ("velocity_learning_rate", "return_learning_rate"):  # 0 freezes that estimator
+            _check_non_negative(f"estimators.{name}", getattr(self, name))
 
 
 @dataclass

@@ -47,11 +47,11 @@ observations:
     heights: 1.0
   noise:                    # uniform +-value in raw units, legged_gym defaults; commands/actions get none
     enabled: true
-    noise_level: 1.0
-    dof_pos: 0.01           # rad
-    dof_vel: 1.5            # rad/s
-    ang_vel: 0.2            # rad/s
-    gravity: 0.05
+    noise_level: 1.0        # multiplier of every scale below, in [0, 5]
+    dof_pos: 0.01           # rad, in [0, 0.5]
+    dof_vel: 1.5            # rad/s, in [0, 10]
+    ang_vel: 0.2            # rad/s, in [0, 2]
+    gravity: 0.05           # in [0, 0.5] (unit-vector components)
 
 termination:
   min_base_height: 0.3      # m above the course floor level, not the terrain under the pelvis (a 0.4 m hurdle would make a crouch a fall); standing: G1 0.73, H1 ~1.0

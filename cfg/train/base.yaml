@@ -55,8 +55,8 @@ estimators:
   # The window past the rollout end: truncate (renormalise over the steps inside the rollout) or
   # last_value (fill the missing steps with the critic's value after the rollout).
   beyond_rollout: truncate
-  velocity_learning_rate: 1.0e-3   # own Adam optimiser; PPO's initial rate
-  return_learning_rate: 1.0e-3     # own Adam optimiser; PPO's initial rate
+  velocity_learning_rate: 1.0e-3   # own Adam optimiser; PPO's initial rate (>= 0; 0 freezes the estimator)
+  return_learning_rate: 1.0e-3     # own Adam optimiser; PPO's initial rate (>= 0; 0 freezes the estimator)
   max_grad_norm: 1.0               # gradient clipping of each estimator, as PPO's
   # Passes over the rollout per update (in PPO's num_mini_batches). 2, not PPO's 5: each pass is a
   # forward and backward pass of two 690-wide MLPs over the whole rollout, ~45 % of the update at 5. In the

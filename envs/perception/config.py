@@ -32,7 +32,7 @@ class PerceptionCfg:
     # at `eval_level`; noisy_curriculum: training noise plus evaluation noises whose level grows with the
     # robot's terrain level (the Noisy Perceptive baseline).
     mode: str = "train"
-    noise_scale_m: float = 1.0  # m, size of every noise at level 1 (see the module docstring)
+    noise_scale_m: float = 1.0  # m, size of every noise at level 1 (see the module docstring), in [0, 2]
     train_gaussian_level: float = 0.1  # training Gaussian noise level (0.1 = the paper's 10 %)
     max_delay_s: float = 0.5  # s, training delay: each robot draws a delay uniformly in [0, max_delay_s] at reset
     eval_noise: str = "gaussian"  # evaluation noise type (one of NOISES), mode "eval"
