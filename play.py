@@ -180,12 +180,13 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
 
 
 def main(argv=None) -> dict:
+    args = build_parser().parse_args(argv)  # before torch and matplotlib load: argument errors are instant
+
     from vbcom import plots
     from vbcom.evaluation.protocol import load_eval_cfg
     from vbcom.evaluation.report import write_reports
     from vbcom.evaluation.runner import evaluate
 
-    args = build_parser().parse_args(argv)
     # every check before any work: options, protocol, output paths, checkpoints
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),

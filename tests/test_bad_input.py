@@ -264,3 +264,18 @@ def test_exponent_without_a_dot_is_a_number():
     resolved = train.resolve(args)
     assert resolved["train"]["algorithm"]["learning_rate"] == 5e-4
     assert resolved["env"]["observations"]["noise"]["noise_level"] == 2.0
+
+
+@pytest.mark.parametrize("script, argv", [("train.py", ["--robot", "g2", "--policy", "vision"]),
+                                          ("play.py", ["--ablation", "beta"])])
+def test_argument_errors_come_before_torch_is_imported(script, argv):
+    """An argument error must not wait for torch (10-14 s on a slow machine): checked by what is loaded."""
+    code = ("import runpy, sys\n"
+            f"sys.argv = [{script!r}, *{argv!r}]\n"
+            "try:\n"
+            f"    runpy.run_path({script!r}, run_name='__main__')\n"
+            "except SystemExit as e:\n"
+            "    print(e.code, 'torch' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.stdout.split() == ["2", "False"], proc.stdout + proc.stderr
+    assert proc.stderr.count("\n") == 1 and "error: argument" in proc.stderr
