@@ -122,10 +122,11 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     check_creatable_dir(run_dir, "--run-dir")
     resume = None
     if args.resume:
-        from vbcom.checkpoint import check_kind, load_checkpoint
+        from vbcom.checkpoint import check_kind, check_networks, load_checkpoint
 
         resume = load_checkpoint(args.resume)
         check_kind(resume, exp.run.robot, exp.policy.type, args.resume)
+        check_networks(resume, resolved["policy"], args.resume)
     resolved["run"]["run_dir"] = str(run_dir)
     return resolved, exp, run_dir, resume
 

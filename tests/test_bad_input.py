@@ -125,6 +125,15 @@ def test_resume_from_another_robot_or_policy_type(tmp_path, capsys, ckpts, which
     assert not (tmp_path / "run").exists()
 
 
+def test_resume_into_other_networks_names_the_keys(tmp_path, capsys, ckpts):
+    """The tiny checkpoints have 32-wide actors; the default configuration 512-256-128."""
+    code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--resume", str(ckpts["g1_vision"])],
+                       capsys)
+    _assert_one_line(code, lines, "train.py", "has other networks", "policy.actor_hidden_dims [32, 32] in the checkpoint",
+                     "[512, 256, 128] here", "--set policy.actor_hidden_dims=[32,32]")
+    assert not (tmp_path / "run").exists()
+
+
 def test_run_dir_that_cannot_be_created(tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("")

@@ -99,3 +99,13 @@ def test_policy_files_start_the_actor_at_the_small_action_noise(policy):
     cfg = PolicyCfg(type=policy, actor_hidden_dims=[8], terrain_encoder_dims=[4], velocity_estimator_dims=[8])
     actor = VBComActor(build_core(cfg, dims), 3, cfg.init_noise_std)
     torch.testing.assert_close(actor.distribution.std_param.detach(), torch.full((3,), 0.3))
+
+
+def test_resume_from_the_command_line_continues_the_count(tmp_path, capsys):
+    common = ["--robot", "g1", "--policy", "blind", "--terrain", "flat", "--num-envs", "8", *_sets(TINY)]
+    first = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "a")])
+    assert first == tmp_path / "a" / "model_1.pt"
+    second = train.main([*common, "--max-iterations", "2", "--run-dir", str(tmp_path / "b"), "--resume", str(first)])
+    assert second == tmp_path / "b" / "model_3.pt"  # 1 + 2 completed iterations
+    assert load_policy(second).iteration == 3
+    assert "resuming from" in capsys.readouterr().out

@@ -100,6 +100,21 @@ def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<check
         raise CheckpointMismatchError(f"checkpoint {path} does not match the configuration: " + "; ".join(problems))
 
 
+NETWORK_KEYS = ("actor_hidden_dims", "critic_hidden_dims", "terrain_encoder_dims", "velocity_estimator_dims",
+                "return_estimator_dims", "activation", "obs_normalization")
+
+
+def check_networks(ckpt: dict, policy: dict, path: str | Path = "<checkpoint>") -> None:
+    """Refuse to resume into networks of another shape (torch's state-dict error would come only after
+    the env is built, as a page of size mismatches); names each differing key and the --set that fits."""
+    found = ckpt["config"].get("policy", {})
+    diff = [k for k in NETWORK_KEYS if k in found and found[k] != policy.get(k)]
+    if diff:
+        parts = "; ".join(f"policy.{k} {found[k]!r} in the checkpoint, {policy.get(k)!r} here" for k in diff)
+        sets = " ".join(f"--set policy.{k}={found[k]!r}".replace(" ", "").replace("--set", "--set ") for k in diff)
+        raise CheckpointMismatchError(f"checkpoint {path} has other networks: {parts}; resume with {sets}")
+
+
 @dataclass
 class LoadedPolicy:
     """A trained policy rebuilt from its checkpoint; modules are in eval mode and TorchScript-scriptable."""
