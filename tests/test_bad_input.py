@@ -209,6 +209,17 @@ def test_play_checkpoint_that_is_no_checkpoint(tmp_path, capsys, ckpts, role, wh
     _assert_one_line(code, lines, "play.py", str(ckpts[which]), expected)
 
 
+def test_play_without_checkpoints_or_with_a_malformed_variant(tmp_path, capsys, ckpts):
+    code, lines = _run("play.py", ["--cfg", "cfg/eval/smoke.yaml", "--out", str(tmp_path / "o")], capsys)
+    _assert_one_line(code, lines, "play.py", "no checkpoint given", "--vision")
+    code, lines = _run("play.py", _play(ckpts, tmp_path / "o", "--ablation", "period", "--variant", "RE5"), capsys)
+    _assert_one_line(code, lines, "play.py", "--variant", "LABEL=VISION.pt,BLIND.pt", "'RE5'")
+    code, lines = _run("play.py", _play(ckpts, tmp_path / "o", "--ablation", "period",
+                                        "--variant", f"RE5={ckpts['garbage']},{ckpts['g1_blind']}"), capsys)
+    _assert_one_line(code, lines, "play.py", "not a VB-Com checkpoint or truncated", str(ckpts["garbage"]))
+    assert not (tmp_path / "o").exists()
+
+
 def test_play_out_under_a_file_fails_before_evaluating(tmp_path, capsys, ckpts):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
