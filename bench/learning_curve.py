@@ -65,7 +65,7 @@ class EpisodeTap:
             self.lengths.append(ep["episode_steps"].float() * self.env.dt)
             self.goals.append(ep["goals_fraction"].float())
             self.success.append(ep["success"].float())
-        share = extras.get("log", {}).get("/reward_clipped_share")
+        share = extras.get("log", {}).get("Parkour/reward_clipped_share")
         if share is not None:
             self.clipped.append(float(share))
         return obs, rew, dones, extras

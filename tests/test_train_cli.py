@@ -25,9 +25,15 @@ def test_main_trains_and_returns_a_loadable_checkpoint(tmp_path, capsys):
     run_dir = tmp_path / "run"
     ckpt = train.main(["--robot", "h1", "--policy", "blind", "--terrain", "flat", "--num-envs", "16",
                        "--max-iterations", "2", "--seed", "3", "--run-dir", str(run_dir), *_sets(TINY)])
-    assert ckpt == run_dir / "model_1.pt"
-    printed = capsys.readouterr().out
-    assert "type: blind" in printed and "switch_period: 50" in printed
+    assert ckpt == run_dir / "model_2.pt"
+    printed = capsys.readouterr().out.splitlines()
+    # a short header (not the whole configuration, which is in config.yaml)
+    assert printed[0] == ("VB-Com training: robot h1, policy blind, terrain flat, 16 envs, device cpu, precision "
+                          "auto, 2 iterations, seed 3")
+    # what `auto` resolved to on this machine, and why
+    assert any(line.startswith("precision: bf16 (") or line.startswith("precision: float32 (") for line in printed)
+    assert printed[1] == f"run folder: {run_dir} (resolved configuration: {run_dir / 'config.yaml'})"
+    assert not any("switch_period" in line for line in printed)
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["run"] == {"robot": "h1", "terrain": "flat", "num_envs": 16, "device": "cpu", "seed": 3,
                             "run_dir": str(run_dir)}
@@ -95,3 +101,13 @@ def test_policy_files_start_the_actor_at_the_small_action_noise(policy):
     cfg = PolicyCfg(type=policy, actor_hidden_dims=[8], terrain_encoder_dims=[4], velocity_estimator_dims=[8])
     actor = VBComActor(build_core(cfg, dims), 3, cfg.init_noise_std)
     torch.testing.assert_close(actor.distribution.std_param.detach(), torch.full((3,), 0.3))
+
+
+def test_resume_from_the_command_line_continues_the_count(tmp_path, capsys):
+    common = ["--robot", "g1", "--policy", "blind", "--terrain", "flat", "--num-envs", "8", *_sets(TINY)]
+    first = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "a")])
+    assert first == tmp_path / "a" / "model_1.pt"
+    second = train.main([*common, "--max-iterations", "2", "--run-dir", str(tmp_path / "b"), "--resume", str(first)])
+    assert second == tmp_path / "b" / "model_3.pt"  # 1 + 2 completed iterations
+    assert load_policy(second).iteration == 3
+    assert "resuming from" in capsys.readouterr().out

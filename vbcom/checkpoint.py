@@ -53,16 +53,36 @@ def save_checkpoint(path: str | Path, state: dict, config: dict, meta: dict, ite
     return path
 
 
+class NotACheckpointError(ValueError):
+    """A file that is missing, truncated, not a torch file, or a torch file that is no VB-Com checkpoint."""
+
+
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
+    """Read a checkpoint with `weights_only=True`: tensors and plain data only, so a file cannot run code."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        raise NotACheckpointError(f"checkpoint not found: {path}" + (" (a directory)" if path.is_dir() else ""))
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # truncated zip, garbage, a pickle with code in it: all "not ours"
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} ({type(err).__name__})") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointMismatchError(f"{path}: not a VB-Com checkpoint (format expected {CHECKPOINT_FORMAT!r}, "
-                                      f"found {found!r})")
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} (format expected "
+                                  f"{CHECKPOINT_FORMAT!r}, found {found!r})")
+    missing = [k for k in ("iter", "config", "meta", "actor_state_dict") if k not in ckpt]
+    if missing:
+        raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} (missing {missing})")
     return ckpt
+
+
+def check_kind(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<checkpoint>") -> None:
+    """Refuse a checkpoint of another robot or policy type before any env is built (a cheap --resume check)."""
+    found = ckpt["meta"]
+    problems = [f"{key} {found.get(key)!r}, expected {want!r}" for key, want in
+                (("robot", robot), ("policy_type", policy_type)) if found.get(key) != want]
+    if problems:
+        raise CheckpointMismatchError(f"checkpoint {path} was trained for another run: " + "; ".join(problems))
 
 
 def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<checkpoint>") -> None:
@@ -78,6 +98,21 @@ def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<check
             problems.append(f"obs size '{key}': expected {value}, found {got}")
     if problems:
         raise CheckpointMismatchError(f"checkpoint {path} does not match the configuration: " + "; ".join(problems))
+
+
+NETWORK_KEYS = ("actor_hidden_dims", "critic_hidden_dims", "terrain_encoder_dims", "velocity_estimator_dims",
+                "return_estimator_dims", "activation", "obs_normalization")
+
+
+def check_networks(ckpt: dict, policy: dict, path: str | Path = "<checkpoint>") -> None:
+    """Refuse to resume into networks of another shape (torch's state-dict error would come only after
+    the env is built, as a page of size mismatches); names each differing key and the --set that fits."""
+    found = ckpt["config"].get("policy", {})
+    diff = [k for k in NETWORK_KEYS if k in found and found[k] != policy.get(k)]
+    if diff:
+        parts = "; ".join(f"policy.{k} {found[k]!r} in the checkpoint, {policy.get(k)!r} here" for k in diff)
+        sets = " ".join(f"--set policy.{k}={found[k]!r}".replace(" ", "").replace("--set", "--set ") for k in diff)
+        raise CheckpointMismatchError(f"checkpoint {path} has other networks: {parts}; resume with {sets}")
 
 
 @dataclass
@@ -127,3 +162,17 @@ def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
         actor=actor.to(device).eval(),
         return_estimator=return_estimator.to(device).eval(),
     )
+
+
+def env_from_checkpoint(checkpoint: str | Path | LoadedPolicy, num_envs: int = 1, device: str = "cpu", seed: int = 0):
+    """The ParkourEnv a checkpoint was trained in (its robot and resolved env configuration), for a
+    notebook or a quick look: `env = env_from_checkpoint("runs/g1_vision/model_3000.pt", num_envs=4)`."""
+    from envs.config import EnvCfg
+    from envs.parkour_env import ParkourEnv
+    from robots.configclass import from_dict
+    from robots.robot_cfg import RobotCfg
+
+    cfg = checkpoint.cfg if isinstance(checkpoint, LoadedPolicy) else load_checkpoint(checkpoint)["config"]
+    env_cfg = from_dict(EnvCfg, cfg["env"], f"{getattr(checkpoint, 'path', checkpoint)}: config.env")
+    robot = from_dict(RobotCfg, cfg["robot"], f"{getattr(checkpoint, 'path', checkpoint)}: config.robot")
+    return ParkourEnv(env_cfg, robot, num_envs=num_envs, device=device, seed=seed)

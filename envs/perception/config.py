@@ -32,7 +32,7 @@ class PerceptionCfg:
     # at `eval_level`; noisy_curriculum: training noise plus evaluation noises whose level grows with the
     # robot's terrain level (the Noisy Perceptive baseline).
     mode: str = "train"
-    noise_scale_m: float = 1.0  # m, size of every noise at level 1 (see the module docstring)
+    noise_scale_m: float = 1.0  # m, size of every noise at level 1 (see the module docstring), in [0, 2]
     train_gaussian_level: float = 0.1  # training Gaussian noise level (0.1 = the paper's 10 %)
     max_delay_s: float = 0.5  # s, training delay: each robot draws a delay uniformly in [0, max_delay_s] at reset
     eval_noise: str = "gaussian"  # evaluation noise type (one of NOISES), mode "eval"
@@ -58,5 +58,8 @@ class PerceptionCfg:
         check_noise("gaussian", self.curriculum_max_level)
         if not (0.0 <= self.curriculum_start < 1.0):
             raise ValueError(f"curriculum_start {self.curriculum_start} must lie in [0, 1)")
-        if self.noise_scale_m < 0.0 or self.max_delay_s < 0.0:
-            raise ValueError("noise_scale_m and max_delay_s must be >= 0")
+        # at noise_scale_m 2 m a level-1 noise already hides every 0.1-0.4 m feature; more is never meaningful
+        if not 0.0 <= self.noise_scale_m <= 2.0:
+            raise ValueError(f"perception.noise_scale_m must lie in [0, 2] m, got {self.noise_scale_m}")
+        if self.max_delay_s < 0.0:
+            raise ValueError(f"perception.max_delay_s must be >= 0, got {self.max_delay_s}")
