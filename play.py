@@ -8,22 +8,33 @@
 
 Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
 figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
+Every input (options, protocol file, output paths, checkpoints) is checked before any evaluation: a bad
+one ends with one line `play.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1: traceback).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from vbcom.cli import ArgumentParser, check_creatable_dir, check_creatable_file, check_readable_file, run_cli
+
 REPO = Path(__file__).resolve().parent
 DEFAULT_CFG = REPO / "cfg" / "eval" / "paper.yaml"
 
 
-def _list(text, cast=str):
-    return [cast(x) for x in text.split(",") if x.strip()] if text is not None else None
+def _list(text, cast=str, option: str = ""):
+    if text is None:
+        return None
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    try:
+        return [cast(x) for x in items]
+    except ValueError:
+        raise ValueError(f"{option} '{text}': expected a comma list of numbers, e.g. 0,0.3,1.0") from None
 
 
 def _variant(text: str) -> tuple[str, str, str]:
@@ -35,7 +46,7 @@ def _variant(text: str) -> tuple[str, str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(prog="play.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--vision", help="vision policy checkpoint")
     p.add_argument("--blind", help="blind policy checkpoint")
     p.add_argument("--noisy", help="Noisy Perceptive baseline checkpoint")
@@ -59,10 +70,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
     p.add_argument("--export", help="also write the composite (vision + blind) as one TorchScript file here")
+    p.add_argument("--export-batch", type=int, default=1, metavar="N",
+                   help="robots the exported composite runs at once (its switching state is per robot; default 1); "
+                        "the file records it with the input sizes (vbcom.export.exported_meta)")
+    p.add_argument("--video", metavar="PATH", help="also write an MP4 or GIF of a few robots of one setting "
+                   "(the first method, terrain and noise type at the highest level), labelled with the acting policy")
+    p.add_argument("--video-robots", type=int, default=3, metavar="K", help="robots side by side in --video (3)")
     p.add_argument("--calibrate-guard", action="store_true",
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
                         "joint speed on the evaluation terrains, clean perception) and exit")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
 
 
@@ -77,6 +95,11 @@ def _load_checkpoints(args) -> dict:
 
 
 def _rule(args) -> dict:
+    if args.alpha is not None and not (math.isfinite(args.alpha) and args.alpha >= 0):
+        raise ValueError(f"--alpha {args.alpha}: must be a finite number >= 0 (G_th = mean of G_b over the "
+                         "window - alpha); --no-threshold runs VB-Com without G_th")
+    if args.max_joint_speed is not None and not (math.isfinite(args.max_joint_speed) and args.max_joint_speed > 0):
+        raise ValueError(f"--max-joint-speed {args.max_joint_speed}: must be a positive number of rad/s")
     if args.no_threshold and args.alpha is not None:
         raise ValueError("--alpha and --no-threshold contradict each other; give one of them")
     rule = {}
@@ -157,18 +180,44 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
 
 
 def main(argv=None) -> dict:
+    args = build_parser().parse_args(argv)  # before torch and matplotlib load: argument errors are instant
+
     from vbcom import plots
     from vbcom.evaluation.protocol import load_eval_cfg
     from vbcom.evaluation.report import write_reports
     from vbcom.evaluation.runner import evaluate
 
-    args = build_parser().parse_args(argv)
-    overrides = {"methods": _list(args.methods), "noises": _list(args.noise), "levels": _list(args.levels, float),
-                 "terrains": _list(args.terrains), "repeats": args.repeats, "episodes": args.episodes,
-                 "seed": args.seed, "ablation": args.ablation, "late_obstacle_step": args.late_obstacle,
-                 "max_episode_s": args.max_episode_s}
-    cfg = load_eval_cfg(args.cfg, overrides)  # validates methods, noises, levels, terrains
-    out = Path(args.out)
+    # every check before any work: options, protocol, output paths, checkpoints
+    overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
+                 "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
+                 "repeats": args.repeats, "episodes": args.episodes, "seed": args.seed, "ablation": args.ablation,
+                 "late_obstacle_step": args.late_obstacle, "max_episode_s": args.max_episode_s}
+    sources = {"methods": "--methods", "noises": "--noise", "levels": "--levels", "terrains": "--terrains",
+               "repeats": "--repeats", "episodes": "--episodes", "seed": "--seed", "ablation": "--ablation",
+               "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s"}
+    cfg = load_eval_cfg(check_readable_file(args.cfg, "--cfg"), overrides, sources)
+    rule = _rule(args)
+    out = check_creatable_dir(args.out, "--out")
+    if args.export:
+        check_creatable_file(args.export, "--export")
+        if args.export_batch < 1:
+            raise ValueError(f"--export-batch {args.export_batch}: must be >= 1 (robots per call)")
+        if not (args.vision and args.blind):
+            raise ValueError("--export needs --vision and --blind")
+    if args.video:
+        if Path(args.video).suffix.lower() not in (".mp4", ".gif"):
+            raise ValueError(f"--video {args.video}: give a .mp4 or .gif file name")
+        check_creatable_file(args.video, "--video")
+        if args.video_robots < 1:
+            raise ValueError(f"--video-robots {args.video_robots}: must be >= 1")
+        from envs.render import render_unavailable_reason
+
+        reason = render_unavailable_reason()
+        if reason:
+            raise ValueError(f"--video {args.video}: {reason}")
+    for role in ("vision", "blind", "noisy"):
+        if getattr(args, role):
+            check_readable_file(getattr(args, role), f"--{role}")
     shared = _load_checkpoints(args)
     if args.calibrate_guard:
         result = calibrate_guard(shared, cfg, out, not args.no_progress)
@@ -180,10 +229,13 @@ def main(argv=None) -> dict:
         from vbcom.export import export_vbcom
         from vbcom.vbcom_policy import VBComPolicy
 
-        if "vision" not in shared or "blind" not in shared:
-            raise ValueError("--export needs --vision and --blind")
-        paths["export"] = export_vbcom(VBComPolicy.from_loaded(shared["vision"], shared["blind"], **_rule(args)),
-                                       args.export)
+        vision = shared["vision"]
+        dims = vision.obs_dims
+        meta = {"robot": vision.robot, "proprio": dims.proprio, "proprio_history": dims.proprio_history,
+                "heightmap": dims.heightmap, "num_actions": dims.num_actions,
+                "vision_checkpoint": str(vision.path), "blind_checkpoint": str(shared["blind"].path)}
+        policy = VBComPolicy.from_loaded(vision, shared["blind"], num_envs=args.export_batch, **rule)
+        paths["export"] = export_vbcom(policy, args.export, meta)
     make_env, env_cfg = _env_factory(shared, specs, cfg)
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
     num_goals = env_cfg.terrain.num_goals
@@ -199,6 +251,12 @@ def main(argv=None) -> dict:
     else:
         paths["fig_noise"] = plots.plot_noise_levels(results, figs / "noise_levels.png", num_goals)
         paths["fig_terrains"] = plots.plot_terrains(results, figs / "terrains.png", num_goals)
+    if args.video:
+        from vbcom.evaluation.video import record_setting
+
+        level = max(cfg.levels)
+        paths["video"] = record_setting(make_env, specs[0], shared, cfg, cfg.terrains[0], cfg.noises[0], level,
+                                        args.video, robots=min(args.video_robots, cfg.episodes))
     fig = plots.plot_returns(results, figs / "returns.png", cfg.trace_steps, dt)
     if fig is not None:
         paths["fig_returns"] = fig
@@ -208,7 +266,4 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    try:
-        main(sys.argv[1:])
-    except ValueError as err:  # bad input: a clear message, no traceback
-        sys.exit(f"play.py: error: {err}")
+    run_cli("play.py", main, sys.argv[1:])

@@ -31,7 +31,7 @@ from vbcom.runner import VBComRunner  # noqa: E402
 TAGS = {
     "mean episode return": "Train/mean_reward",
     "mean episode length": "Train/mean_episode_length",
-    "terrain level": "/terrain_level",
+    "terrain level": "Parkour/terrain_level",
     "velocity estimator loss": "Loss/velocity_estimator",
     "return estimator loss": "Loss/return_estimator",
 }

@@ -7,7 +7,9 @@ ctrl, `decimation` physics substeps, read the state as torch tensors, update the
 compute rewards and terminations, log, reset the robots that are done, build the observations.
 
 Done = failure (fall, roll/pitch, gap, unstable simulation) | time-out | course complete (success).
-Time-outs are reported in `extras["time_outs"]` for bootstrapping; successes are counted separately.
+`extras["time_outs"]` holds time-outs AND successes (both bootstrapped by rsl-rl's PPO, as Extreme
+Parkour does: finishing must not forfeit gamma * V(s) as a fall does); `extras["success"]` tells them
+apart. Each robot's time limit is scaled to its command (`episode_limit`, envs/commands.py).
 `extras["next_base_lin_vel"]` is every robot's base-frame linear velocity after this step's physics,
 taken before any reset: the velocity-estimator target.
 
@@ -169,6 +171,12 @@ class ParkourEnv(VecEnv):
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
         self.spawn_table = torch.tensor(self.terrain.spawn_points, dtype=torch.float32, device=dev)
         self.floor_z = torch.zeros(n, device=dev)
+        # per-robot time limit in policy steps, scaled to each episode's command (envs/commands.py);
+        # max_episode_length is the longest any course and command can get
+        self._min_episode_steps = self.max_episode_length
+        self.episode_limit = torch.full((n,), self.max_episode_length, dtype=torch.long, device=dev)
+        self._steps_run = torch.zeros(n, dtype=torch.long, device=dev)
+        self.max_episode_length = self._longest_episode()
         self.curriculum_enabled = cfg.curriculum
         self.eval_tiles: tuple[torch.Tensor, torch.Tensor] | None = None
         self.sim_failures = 0  # unstable simulations reset so far
@@ -178,6 +186,17 @@ class ParkourEnv(VecEnv):
         self.extras: dict = {}
         self._first_reset = True
         self.reset()
+
+    def _longest_episode(self) -> int:
+        """Policy steps of the longest episode: the longest course at the slowest command."""
+        c = self.cfg.commands
+        if c.episode_time_slack == 0.0:
+            return self._min_episode_steps
+        start = self.spawn_table[..., :2].reshape(-1, 1, 2)
+        goals = self.goals_table.reshape(-1, self.goals_table.shape[-2], 2)
+        length = torch.linalg.vector_norm(torch.diff(torch.cat([start, goals], dim=1), dim=1), dim=-1).sum(1).max()
+        walk_steps = math.ceil(c.episode_time_slack * float(length) / c.lin_vel_range[0] / self.dt - 1e-6)
+        return max(self._min_episode_steps, walk_steps + self.commands.hold_steps * self.commands.num_goals)
 
     # ------------------------------------------------------------------ model bookkeeping
     def _resolve_model_ids(self) -> None:
@@ -399,6 +418,7 @@ class ParkourEnv(VecEnv):
         if failed_np.any():
             self._sanitise(failed)
         self.episode_length_buf += 1
+        self._steps_run += 1  # steps this episode really ran (episode_length_buf may start part-way)
         self.obstacles.tick()
         reached = self.commands.update(self.base_pos[:, :2], self.base_yaw)
 
@@ -439,7 +459,7 @@ class ParkourEnv(VecEnv):
                               floor_z=self.floor_z), self.cfg.termination)
         fails = fails | failed
         success = self.commands.course_complete() & ~fails
-        timeouts = time_out(self.episode_length_buf, self.max_episode_length) & ~fails & ~success
+        timeouts = time_out(self.episode_length_buf, self.episode_limit) & ~fails & ~success
         dones = fails | success | timeouts
 
         collided = (torch.linalg.vector_norm(self.contact_forces, dim=-1) > self.cfg.rewards.collision_force_threshold)
@@ -447,12 +467,16 @@ class ParkourEnv(VecEnv):
         self.metrics.step(rewards, collided, torch.linalg.vector_norm(self.base_lin_vel_world[:, :2], dim=1), reached)
 
         self.extras = {
-            "time_outs": timeouts,
+            # a finished course is bootstrapped like a time-out (Extreme Parkour): the episode stops
+            # because the course ran out, not because the robot failed, so it keeps gamma * V(s)
+            "time_outs": timeouts | success,
             "next_base_lin_vel": self.base_lin_vel.clone(),  # before any reset: the estimator target
             "terminations": parts,  # {fall, roll, pitch, gap}: (N,) bool, which failure ended an episode
             "success": success,
         }
-        log = {"/terrain_level": self.terrain_levels.mean()}
+        log = {"Parkour/terrain_level": self.terrain_levels.mean(),
+               # share of steps whose regularisation sum the reward clip floored (envs/rewards/params.py)
+               "Parkour/reward_clipped_share": self.reward_computer.last_clipped.float().mean()}
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if len(done_ids) > 0:
             ep = self.metrics.finish(
@@ -461,14 +485,14 @@ class ParkourEnv(VecEnv):
                 row=self.terrain_rows[done_ids], col=self.terrain_cols[done_ids],
                 terrain_level=self.terrain_levels[done_ids])
             self.successes += int(success.sum())
-            log["/goals_reached"] = ep["goals_fraction"].mean()
-            log["/collision_ratio"] = ep["collision_ratio"].mean()
-            log["/success_rate"] = ep["success"].float().mean()
-            log["/fall_rate"] = ep["fell"].float().mean()
+            log["Parkour/goals_reached"] = ep["goals_fraction"].mean()
+            log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
+            log["Parkour/success_rate"] = ep["success"].float().mean()
+            log["Parkour/fall_rate"] = ep["fell"].float().mean()
             ended = self._episode_sum_rows.index_select(1, done_ids).mean(dim=1) / self.cfg.episode_length_s
             log.update(zip(self._episode_reward_keys, ended.unbind(0)))
             self.extras["episode_metrics"] = ep
-        log["/sim_failures"] = torch.tensor(float(self.sim_failures))
+        log["Parkour/sim_failures"] = torch.tensor(float(self.sim_failures))
         self.extras["log"] = log
 
         self.last_actions = self.actions.clone()
@@ -494,8 +518,14 @@ class ParkourEnv(VecEnv):
             # (env.reset() after an auto-reset, as gymnasium's loop does) has reached 0 goals by
             # construction and would otherwise move every robot one row down again
             ran = ids[self.episode_length_buf[ids] > 0]
-            self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], self.commands.goals_fraction()[ran],
-                                                 self.cfg.terrain, self.generator)
+            # judged on the goals the command allowed in the episode's time (envs/commands.py)
+            # The time the episode had: its limit minus the steps it started at (rsl-rl's
+            # init_at_random_ep_len starts episodes part-way; one cut to less than a goal's worth is not judged)
+            had = self.episode_limit[ran] - (self.episode_length_buf[ran] - self._steps_run[ran])
+            completion = self.commands.completion(ran, had)
+            judged = ~torch.isnan(completion)
+            ran, completion = ran[judged], completion[judged]
+            self.terrain_rows[ran] = update_rows(self.terrain_rows[ran], completion, self.cfg.terrain, self.generator)
         rows, cols = self.terrain_rows[ids], self.terrain_cols[ids]
         goals = self.goals_table[rows, cols]  # (n, G, 2)
         spawn = self.spawn_table[rows, cols]  # (n, 3)
@@ -507,13 +537,15 @@ class ParkourEnv(VecEnv):
         self._t_ctrl[ids.to(self._sim_device)] = self._default_ctrl
         self.floor_z[ids] = spawn[:, 2]
         self.obstacles.clear(ids)
-        self.commands.reset(ids, goals)
+        self.commands.reset(ids, goals, torch.from_numpy(qpos[:, :2]).to(self.device, torch.float32))
+        self.episode_limit[ids] = self.commands.episode_steps(ids, self._min_episode_steps)
         self.perception.reset(ids)
         self.air_time.reset(ids)
         self.actions[ids] = 0.0
         self.last_actions[ids] = 0.0
         self.last_joint_vel[ids] = torch.from_numpy(qvel[:, 6:6 + self.num_actions]).to(self.device, torch.float32)
         self.episode_length_buf[ids] = 0
+        self._steps_run[ids] = 0
         self._episode_sum_rows[:, ids] = 0.0
         self.metrics.clear(ids)  # a reset outside step() (reset(), set_eval_mode) starts clean metrics too
         self._first_reset = False
@@ -556,7 +588,8 @@ class ParkourEnv(VecEnv):
         """Observation groups of the current state; `commands_current`: c_t is already up to date."""
         actor, critic = self._heightmaps()
         if actor is not None:
-            actor = self.perception.apply(actor, self.terrain_levels)
+            # the floor in the map's frame: what the 'zero' noise (sensor off) shows
+            actor = self.perception.apply(actor, self.terrain_levels, floor=self.floor_z - self.base_pos[:, 2])
         command = self.commands.command if commands_current else \
             self.commands.compute(self.base_pos[:, :2], self.base_yaw)
         return self.obs_builder.build(

@@ -272,7 +272,9 @@ def test_augmentation_function_concatenates_originals_and_mirrors_and_the_estima
     history = obs["proprio_history"]
     velocity = torch.tensor([[1.0, 0.25, 0.1], [0.0, -0.5, 0.2]])
     returns = torch.tensor([3.0, 4.0])
-    h, v, g = aug.estimator_batch(history, velocity, returns)
+    h, v = aug.velocity_batch(history, velocity)
     torch.testing.assert_close(h, torch.cat([history, aug.mirror.mirror_group("proprio_history", history)]))
     torch.testing.assert_close(v[2:], torch.tensor([[1.0, -0.25, 0.1], [0.0, 0.5, 0.2]]))
+    h, g = aug.return_batch(history, returns)
+    torch.testing.assert_close(h, torch.cat([history, aug.mirror.mirror_group("proprio_history", history)]))
     torch.testing.assert_close(g, torch.tensor([3.0, 4.0, 3.0, 4.0]))

@@ -42,11 +42,15 @@ class MirrorAugmentation:
         actions_out = None if actions is None else torch.cat([actions, self.mirror.mirror_actions(actions)], dim=0)
         return obs_out, actions_out
 
-    def estimator_batch(self, history: torch.Tensor, velocity_targets: torch.Tensor, return_targets: torch.Tensor):
-        """An estimator minibatch and its mirror image: (history, v, G) -> (2n history, 2n v, 2n G)."""
-        mirrored_history = self.mirror.mirror_group(HISTORY, history)
-        return (torch.cat([history, mirrored_history]),
-                torch.cat([velocity_targets, self.velocity.apply(velocity_targets)]),
+    def velocity_batch(self, history: torch.Tensor, velocity_targets: torch.Tensor):
+        """A velocity-estimator minibatch and its mirror image: (history, v) -> (2n history, 2n v)."""
+        return (torch.cat([history, self.mirror.mirror_group(HISTORY, history)]),
+                torch.cat([velocity_targets, self.velocity.apply(velocity_targets)]))
+
+    def return_batch(self, history: torch.Tensor, return_targets: torch.Tensor):
+        """A return-estimator minibatch and its mirror image: the reward is mirror-invariant, so the
+        mirrored history keeps its return: (history, G) -> (2n history, 2n G)."""
+        return (torch.cat([history, self.mirror.mirror_group(HISTORY, history)]),
                 torch.cat([return_targets, return_targets]))
 
 
