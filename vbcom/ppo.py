@@ -27,7 +27,7 @@ The update (estimators and PPO) runs with `update_threads` torch threads; collec
 setting (EnvCfg.torch_threads, 1), restored after every update. Adam and AdamW run torch's fused kernel
 (one pass over all parameters instead of a Python loop of ~10 ops per tensor: 3.4 ms against 10.6 ms per
 step for these networks on 1 thread, measured on a 2-core Xeon) where the parameters are float32 on CPU
-or CUDA; it computes the same update, rounded differently in the last bit (tests/test_update_speed.py).
+or CUDA; it computes the same update, rounded differently in the last bit (tests/test_optimizer.py).
 Minibatch rows are gathered with index_select (a row copy, ~2x faster than advanced indexing on CPU).
 """
 from __future__ import annotations
