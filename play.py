@@ -25,6 +25,8 @@ from vbcom.cli import ArgumentParser, check_creatable_dir, check_creatable_file,
 
 REPO = Path(__file__).resolve().parent
 DEFAULT_CFG = REPO / "cfg" / "eval" / "paper.yaml"
+SHIPPED_DIR = REPO / "checkpoints"  # <robot>/{vision,blind,noisy}.pt, written by ship.py
+ROLES = ("vision", "blind", "noisy")
 
 
 def _list(text, cast=str, option: str = ""):
@@ -47,9 +49,11 @@ def _variant(text: str) -> tuple[str, str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="play.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("--vision", help="vision policy checkpoint")
+    p.add_argument("--vision", help="vision policy checkpoint (none of --vision/--blind/--noisy: the shipped "
+                   "checkpoints/<robot>/*.pt)")
     p.add_argument("--blind", help="blind policy checkpoint")
     p.add_argument("--noisy", help="Noisy Perceptive baseline checkpoint")
+    p.add_argument("--robot", default="g1", help="whose shipped checkpoints to load when no path is given (g1)")
     p.add_argument("--cfg", default=str(DEFAULT_CFG), help="evaluation protocol YAML (cfg/eval/*.yaml)")
     p.add_argument("--methods", help="comma list of vbcom, vision, blind, noisy")
     p.add_argument("--noise", help="comma list of noise types")
@@ -79,9 +83,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calibrate-guard", action="store_true",
                    help="measure the joint-speed guard (99th percentile of the vision policy's per-step largest "
                         "joint speed on the evaluation terrains, clean perception) and exit")
+    p.add_argument("--write", action="store_true", help="with --calibrate-guard: store the value in the vision "
+                   "checkpoint's meta, where VBComPolicy finds it by default")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
+
+
+def _use_shipped(args) -> dict:
+    """No --vision/--blind/--noisy/--variant: the shipped checkpoints of --robot that exist (role -> path)."""
+    if any(getattr(args, role) for role in ROLES) or args.variant:
+        return {}
+    folder = SHIPPED_DIR / args.robot
+    found = {role: folder / f"{role}.pt" for role in ROLES if (folder / f"{role}.pt").is_file()}
+    if not found:
+        raise ValueError(f"no --vision/--blind/--noisy given and no shipped checkpoints in {folder} (expected "
+                         f"{', '.join(r + '.pt' for r in ROLES)}); pass checkpoint paths, or ship them with ship.py")
+    for role, path in found.items():
+        setattr(args, role, str(path))
+    print(f"using the shipped checkpoints: {', '.join(str(p) for p in found.values())}", flush=True)
+    return found
 
 
 def _load_checkpoints(args) -> dict:
@@ -188,6 +209,9 @@ def main(argv=None) -> dict:
     from vbcom.evaluation.runner import evaluate
 
     # every check before any work: options, protocol, output paths, checkpoints
+    if args.write and not args.calibrate_guard:
+        raise ValueError("--write stores the joint-speed guard: use it with --calibrate-guard")
+    shipped = _use_shipped(args)
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
                  "repeats": args.repeats, "episodes": args.episodes, "seed": args.seed, "ablation": args.ablation,
@@ -196,6 +220,13 @@ def main(argv=None) -> dict:
                "repeats": "--repeats", "episodes": "--episodes", "seed": "--seed", "ablation": "--ablation",
                "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s"}
     cfg = load_eval_cfg(check_readable_file(args.cfg, "--cfg"), overrides, sources)
+    if shipped and args.methods is None and not args.calibrate_guard:  # only the methods that are shipped
+        from vbcom.evaluation.methods import ROLES as METHOD_ROLES
+
+        kept = [m for m in cfg.methods if all(r in shipped for r in METHOD_ROLES[m])]
+        if kept != cfg.methods:
+            print(f"not shipped: {sorted(set(cfg.methods) - set(kept))}; evaluating {kept}", flush=True)
+            cfg = load_eval_cfg(args.cfg, {**overrides, "methods": kept}, sources)
     rule = _rule(args)
     out = check_creatable_dir(args.out, "--out")
     if args.export:
@@ -222,6 +253,15 @@ def main(argv=None) -> dict:
     if args.calibrate_guard:
         result = calibrate_guard(shared, cfg, out, not args.no_progress)
         print(json.dumps(result, indent=2))
+        if args.write:
+            from vbcom.shipping import store_guard
+
+            store_guard(args.vision, result)
+            print(f"stored max_joint_speed {result['max_joint_speed_p99']:.3f} rad/s in {args.vision}", flush=True)
+            if Path(args.vision).resolve().parent.parent == SHIPPED_DIR.resolve():  # keep the model card true
+                from vbcom.model_card import write_readme
+
+                print(f"updated {write_readme(SHIPPED_DIR)}", flush=True)
         return {"guard": result}
     specs = method_specs(cfg, args)
     paths = {}

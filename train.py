@@ -163,8 +163,12 @@ def main(argv: list[str] | None = None) -> Path:
             print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on {runner.alg.update_threads} "
                   f"torch thread(s), physics on {exp.env.sim.num_threads} thread(s)", flush=True)
         if resume is not None:
+            from vbcom.checkpoint import has_optimizers
+
             runner.load(args.resume)
-            print(f"resumed at iteration {runner.current_learning_iteration}", flush=True)
+            how = ("" if has_optimizers(resume) else " from a slim checkpoint (no optimiser state): fresh "
+                   f"optimisers, learning rate {runner.alg.learning_rate:g}")
+            print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
     except BaseException:
         if created:  # nothing was trained: leave no half-made run folder behind
             shutil.rmtree(run_dir, ignore_errors=True)

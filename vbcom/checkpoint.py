@@ -8,6 +8,10 @@ A checkpoint (torch.save of a dict) holds
 - the state dicts of actor (with its velocity estimator and normalisers), critic and return estimator,
   and of all three optimisers (PPO, velocity estimator, return estimator), plus the adaptive learning rate.
 `load_policy(path)` rebuilds the inference modules without an environment (in a notebook, play, export).
+A *slim* checkpoint (vbcom.shipping, the files shipped in checkpoints/<robot>/) is the same dict without the
+three optimiser states; it loads everywhere a full one does, and `--resume` from it starts fresh optimisers.
+Its meta may also carry `guard` (the calibrated joint-speed guard, which VBComPolicy uses by default) and
+`card` (the facts of its model card).
 """
 from __future__ import annotations
 
@@ -30,6 +34,13 @@ from vbcom.networks import (
 )
 
 CHECKPOINT_FORMAT = "vbcom-checkpoint-v1"
+# what a full (resumable with optimisers) checkpoint has and a slim one drops
+OPTIMIZER_KEYS = ("optimizer_state_dict", "velocity_optimizer_state_dict", "return_optimizer_state_dict")
+
+
+def has_optimizers(ckpt: dict) -> bool:
+    """True for a full training checkpoint, False for a slim one (vbcom.shipping)."""
+    return all(k in ckpt for k in OPTIMIZER_KEYS)
 
 
 class CheckpointMismatchError(ValueError):
@@ -127,6 +138,14 @@ class LoadedPolicy:
     iteration: int
     actor: ActorCore  # (proprio, proprio_history, heightmap) -> deterministic action mean
     return_estimator: ReturnEstimator  # (proprio_history) -> (N,)
+    meta: dict | None = None  # the checkpoint's meta (robot, sizes; shipped ones: guard, card)
+
+    @property
+    def max_joint_speed(self) -> float | None:
+        """The joint-speed guard calibrated for this policy and stored in its checkpoint (rad/s), if any."""
+        guard = (self.meta or {}).get("guard") or {}
+        value = guard.get("max_joint_speed")
+        return float(value) if value is not None else None
 
     @property
     def velocity_estimator(self) -> VelocityEstimator:
@@ -161,6 +180,7 @@ def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
         iteration=int(ckpt["iter"]),
         actor=actor.to(device).eval(),
         return_estimator=return_estimator.to(device).eval(),
+        meta=meta,
     )
 
 

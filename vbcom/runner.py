@@ -24,7 +24,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
-from vbcom.checkpoint import check_compatible, load_checkpoint, make_meta, save_checkpoint
+from vbcom.checkpoint import check_compatible, has_optimizers, load_checkpoint, make_meta, save_checkpoint
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
@@ -158,11 +158,20 @@ class VBComRunner(OnPolicyRunner):
 
     def load(self, path: str | Path, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict | None:
-        """Resume: models, normalisers, all optimisers and the iteration count; refuses a mismatched checkpoint."""
+        """Resume: models, normalisers, all optimisers and the iteration count; refuses a mismatched checkpoint.
+        A slim checkpoint (no optimiser states, vbcom.shipping) resumes models, normalisers, the iteration
+        count and the adaptive learning rate with fresh optimisers."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_compatible(ckpt, self.meta, path)
+        slim = not has_optimizers(ckpt)
+        if slim and load_cfg is None:
+            load_cfg = {"actor": True, "critic": True, "optimizer": False, "iteration": True, "rnd": False}
         if self.alg.load(ckpt, load_cfg, strict):
             self.current_learning_iteration = int(ckpt["iter"])
+        if slim and "learning_rate" in ckpt:  # fresh Adam moments, but the schedule's step size carries on
+            self.alg.learning_rate = float(ckpt["learning_rate"])
+            for group in self.alg.optimizer.param_groups:
+                group["lr"] = self.alg.learning_rate
         return ckpt.get("infos")
 
     def last_checkpoint(self) -> Path | None:

@@ -39,7 +39,9 @@ class VBComPolicy(nn.Module):
     @classmethod
     def from_checkpoints(cls, vision_path, blind_path, num_envs: int = 1, **rule_options: Any) -> "VBComPolicy":
         """Load a vision and a blind checkpoint (same robot) and compose them; `rule_options` are
-        `SwitchCfg` fields (window, alpha, period, max_joint_speed). period None = the estimator's T."""
+        `SwitchCfg` fields (window, alpha, period, max_joint_speed). period None = the estimator's T;
+        max_joint_speed not given = the guard stored in the vision checkpoint (play.py --calibrate-guard
+        --write, or ship.py), else SwitchCfg's default."""
         from vbcom.checkpoint import load_policy  # the training layer's loader
 
         vision, blind = load_policy(vision_path), load_policy(blind_path)
@@ -53,6 +55,9 @@ class VBComPolicy(nn.Module):
         unknown = sorted(set(rule_options) - set(valid))
         if unknown:
             raise ValueError(f"unknown switching option(s) {unknown}; valid options: {valid}")
+        stored_guard = getattr(vision, "max_joint_speed", None)  # calibrated from this vision policy
+        if "max_joint_speed" not in rule_options and stored_guard is not None:
+            rule_options = {**rule_options, "max_joint_speed": stored_guard}
         rule = SwitchCfg(**rule_options)
         period = rule.period if rule.period is not None else checkpoint_period(vision)
         qd_slice, qd_scale = joint_velocity_layout(vision)

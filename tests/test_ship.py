@@ -1,0 +1,199 @@
+"""ship.py end to end on tiny trained runs (2 iterations, 8 robots): slim files, model cards, the stored guard,
+resuming from a slim checkpoint, play.py's default loading of the shipped checkpoints, and bad input."""
+from __future__ import annotations
+
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # ship.py, train.py and play.py live at the repository root
+
+import play  # noqa: E402
+import ship  # noqa: E402
+import train  # noqa: E402
+from test_play import SMALL  # noqa: E402
+from test_training import TINY  # noqa: E402
+from vbcom.checkpoint import OPTIMIZER_KEYS, load_checkpoint, load_policy  # noqa: E402
+from vbcom.shipping import store_guard, write_slim  # noqa: E402
+
+ENVS, STEPS, ITERS = 8, 4, 2  # TINY: train.num_steps_per_env=4
+# obs_normalization on: the normalisers must travel with the slim file
+SETS = [arg for o in TINY + SMALL + ["policy.obs_normalization=true"] for arg in ("--set", o)]
+SMOKE = str(REPO / "cfg" / "eval" / "smoke.yaml")
+
+
+def _train(run_dir, policy, *extra):
+    return train.main(["--robot", "g1", "--policy", policy, "--num-envs", str(ENVS), "--max-iterations", str(ITERS),
+                       "--run-dir", str(run_dir), *SETS, *extra])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    return {policy: _train(root / policy, policy) for policy in ("vision", "blind")}
+
+
+@pytest.fixture(scope="module")
+def shipped(runs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ck") / "g1"
+    ship.main(["--vision", str(runs["vision"]), "--blind", str(runs["blind"]), "--out", str(out),
+               "--guard-cfg", SMOKE, "--machine", "test machine"])
+    return out
+
+
+def test_ship_writes_slim_checkpoints_with_the_same_weights(runs, shipped):
+    for role in ("vision", "blind"):
+        path = shipped / f"{role}.pt"
+        slim = torch.load(path, map_location="cpu", weights_only=True)
+        full = torch.load(runs[role], map_location="cpu", weights_only=True)
+        assert all(k in full for k in OPTIMIZER_KEYS) and not any(k in slim for k in OPTIMIZER_KEYS)
+        assert path.stat().st_size < runs[role].stat().st_size  # the optimiser states were the rest
+        for key in ("actor_state_dict", "critic_state_dict", "return_estimator_state_dict"):
+            assert slim[key].keys() == full[key].keys()
+            assert all(torch.equal(slim[key][k], full[key][k]) for k in full[key]), key
+        assert slim["config"] == full["config"] and slim["iter"] == ITERS
+        assert slim["learning_rate"] == full["learning_rate"]
+        # the observation normalisers travel: trained counts, not identity
+        counts = [v.item() for k, v in slim["actor_state_dict"].items() if "normalizer" in k and k.endswith("count")]
+        assert counts and all(c > 0 for c in counts)
+        curve = shipped / f"{role}_curve.png"
+        assert curve.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and curve.stat().st_size < 200 * 1024
+
+
+def test_card_facts_come_from_the_logs_and_configuration(shipped):
+    card = load_checkpoint(shipped / "vision.pt")["meta"]["card"]
+    assert card["iterations"] == ITERS and card["logged_iterations"] == ITERS
+    assert card["samples"] == ITERS * STEPS * ENVS
+    assert card["machine"] == "test machine" and card["terrain"] == "parkour" and card["terrain_rows"] == 2
+    assert 0 <= card["terrain_level_final"] <= 1 and card["tl_final"] == pytest.approx(card["terrain_level_final"])
+    assert 0 < card["wall_clock_hours"] < 1
+    readme = (shipped.parent / "README.md").read_text()
+    for role in ("vision", "blind"):
+        assert f"## g1 {role} (`g1/{role}.pt`)" in readme and f"](g1/{role}_curve.png)" in readme
+    assert f"| iterations | {ITERS} |" in readme and f"| samples (env steps) | {ITERS * STEPS * ENVS} |" in readme
+
+
+@pytest.mark.parametrize("which", ["reproduce", "resume"])
+def test_card_commands_compose_the_checkpoint_configuration(shipped, which):
+    ckpt = load_checkpoint(shipped / "vision.pt")
+    argv = shlex.split(ckpt["meta"]["card"][which])
+    assert argv[:2] == ["python", "train.py"]
+    resolved = train.resolve(train.parse_args(argv[2:]))
+    expected = ckpt["config"]
+    assert resolved["run"]["run_dir"] != expected["run"]["run_dir"]  # a new folder, never the old run's
+    resolved["run"]["run_dir"] = expected["run"]["run_dir"]
+    assert resolved == expected
+
+
+def test_resume_from_a_slim_checkpoint_starts_fresh_optimisers(shipped, tmp_path, capsys):
+    last = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
+                       "--run-dir", str(tmp_path / "resumed"), "--resume", str(shipped / "vision.pt"), *SETS])
+    out = capsys.readouterr().out
+    assert f"resumed at iteration {ITERS} from a slim checkpoint (no optimiser state): fresh optimisers" in out
+    assert last.name == f"model_{ITERS + 1}.pt" and load_checkpoint(last)["iter"] == ITERS + 1
+    # the runner itself: weights and iteration from the file, empty Adam state
+    from test_training import make_runner  # noqa: F401  (same composition path as train.py)
+    from envs.parkour_env import ParkourEnv
+    from vbcom.config import experiment_from_dict
+    from vbcom.runner import VBComRunner
+
+    slim = load_checkpoint(shipped / "vision.pt")
+    exp = experiment_from_dict(slim["config"])
+    runner = VBComRunner(ParkourEnv(exp.env, exp.robot, ENVS, seed=0), slim["config"], log_dir=None)
+    runner.load(shipped / "vision.pt")
+    assert runner.current_learning_iteration == ITERS
+    assert runner.alg.optimizer.state_dict()["state"] == {}
+    assert runner.alg.learning_rate == slim["learning_rate"]
+    actor = runner.alg.actor.state_dict()
+    assert all(torch.equal(actor[k], v) for k, v in slim["actor_state_dict"].items())
+
+
+def test_logs_of_two_sessions_merge_and_missing_ones_are_counted_from_the_configuration(runs, shipped, tmp_path):
+    session2 = tmp_path / "session2"
+    last = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
+                       "--run-dir", str(session2), "--resume", str(runs["vision"]), *SETS])
+    both, only2 = tmp_path / "both" / "g1", tmp_path / "only2" / "g1"
+    ship.main(["--vision", str(last), "--out", str(both), "--no-guard",
+               "--logs", f"vision={runs['vision'].parent}", "--logs", f"vision={session2}"])
+    ship.main(["--vision", str(last), "--out", str(only2), "--no-guard"])
+    a = load_checkpoint(both / "vision.pt")["meta"]["card"]
+    b = load_checkpoint(only2 / "vision.pt")["meta"]["card"]
+    assert (a["iterations"], a["logged_iterations"], a["samples"]) == (3, 3, 3 * STEPS * ENVS)
+    assert (b["iterations"], b["logged_iterations"], b["samples"]) == (3, 1, 3 * STEPS * ENVS)
+    assert "1 of 3 iterations from the logs" in (only2.parent / "README.md").read_text()
+
+
+def test_guard_is_stored_in_the_vision_checkpoint_and_found_by_vbcom_policy(runs, shipped, tmp_path):
+    from vbcom.switching import SwitchCfg
+    from vbcom.vbcom_policy import VBComPolicy
+
+    measured = play.main(["--vision", str(runs["vision"]), "--calibrate-guard", "--cfg", SMOKE,
+                          "--out", str(tmp_path / "g"), "--no-progress"])["guard"]
+    stored = load_checkpoint(shipped / "vision.pt")["meta"]["guard"]
+    assert stored["max_joint_speed"] == pytest.approx(measured["max_joint_speed_p99"])
+    assert stored["max_joint_speed"] != SwitchCfg.max_joint_speed  # a measured value, not the default
+    policy = VBComPolicy.from_checkpoints(shipped / "vision.pt", shipped / "blind.pt")
+    assert policy.rule.max_joint_speed == pytest.approx(stored["max_joint_speed"])
+    assert VBComPolicy.from_checkpoints(shipped / "vision.pt", shipped / "blind.pt",
+                                        max_joint_speed=7.5).rule.max_joint_speed == 7.5  # explicit wins
+    unguarded = VBComPolicy.from_checkpoints(runs["vision"], runs["blind"])
+    assert unguarded.rule.max_joint_speed == SwitchCfg.max_joint_speed
+
+
+def test_play_calibrate_guard_write_stores_it(runs, tmp_path):
+    target = write_slim(runs["vision"], tmp_path / "vision.pt")
+    assert load_policy(target).max_joint_speed is None
+    result = play.main(["--vision", str(target), "--calibrate-guard", "--write", "--cfg", SMOKE,
+                        "--out", str(tmp_path / "g"), "--no-progress"])["guard"]
+    assert load_policy(target).max_joint_speed == pytest.approx(result["max_joint_speed_p99"])
+    with pytest.raises(ValueError, match="--write stores the joint-speed guard: use it with --calibrate-guard"):
+        play.main(["--vision", str(target), "--write", "--out", str(tmp_path / "g")])
+    with pytest.raises(ValueError, match="the guard is stored in a vision checkpoint, this one is 'blind'"):
+        store_guard(runs["blind"], result)
+
+
+def test_play_loads_the_shipped_checkpoints_by_default(shipped, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(play, "SHIPPED_DIR", shipped.parent)
+    res = play.main(["--cfg", SMOKE, "--max-episode-s", "0.4", "--repeats", "1", "--out", str(tmp_path / "e"),
+                     "--no-progress"])
+    assert "using the shipped checkpoints: " + f"{shipped / 'vision.pt'}, {shipped / 'blind.pt'}" in capsys.readouterr().out
+    assert sorted({r.label for r in res["results"]}) == ["Blind", "VB-Com", "Vision"]
+
+
+def test_play_without_paths_or_shipped_files_names_the_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(play, "SHIPPED_DIR", tmp_path)
+    with pytest.raises(ValueError, match=f"no shipped checkpoints in {tmp_path / 'g1'} "):
+        play.main(["--cfg", SMOKE, "--out", str(tmp_path / "e")])
+    # on the command line: one line, exit status 2 (no h1 policies ship with the library)
+    proc = subprocess.run([sys.executable, "play.py", "--robot", "h1", "--out", str(tmp_path / "e")], cwd=REPO,
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith(f"play.py: error: no --vision/--blind/--noisy given and no shipped checkpoints in "
+                                  f"{REPO / 'checkpoints' / 'h1'}")
+
+
+def test_ship_bad_input_fails_before_writing(runs, tmp_path):
+    out = tmp_path / "never" / "g1"
+    cases = [([], "nothing to ship"),
+             (["--vision", str(runs["blind"])], "a 'blind' checkpoint, expected 'vision'"),
+             (["--blind", str(runs["blind"]), "--logs", "vision=x"], "no --vision checkpoint is shipped"),
+             (["--blind", str(runs["blind"]), "--logs", "wheels=x"], "ROLE one of ['vision', 'blind', 'noisy']"),
+             (["--blind", str(tmp_path / "missing.pt")], "file not found")]
+    for argv, message in cases:
+        with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")):
+            ship.main(argv + ["--out", str(out)])
+        assert not out.parent.exists()
+
+
+def test_a_file_over_the_size_limit_is_refused(runs, tmp_path, monkeypatch):
+    import vbcom.shipping as shipping
+
+    monkeypatch.setattr(shipping, "MAX_SHIPPED_BYTES", 1000)
+    with pytest.raises(ValueError, match="over the 1,000-byte limit of a shipped checkpoint"):
+        shipping.write_slim(runs["blind"], tmp_path / "blind.pt")
+    assert not (tmp_path / "blind.pt").exists()

@@ -1,0 +1,242 @@
+"""Model cards of the shipped policies: facts from a run's TensorBoard logs and checkpoint, and checkpoints/README.md.
+
+`card_facts` reads the scalars rsl-rl's Logger wrote (vbcom.runner) in one or more run folders (a run
+resumed across sessions has one folder per session; the iteration index is global, so they merge by
+step, the newest event winning), keeps the iterations the checkpoint holds, and returns plain data that
+the slim checkpoint stores in meta["card"]: iterations, samples (env steps), wall-clock hours (the sum of
+collection + learning time of the logged iterations: time between sessions does not count), the machine,
+the final terrain level and goals (means over the last FINAL_WINDOW logged iterations) and the commands
+that resume or reproduce the run. `plot_curve` draws the learning curve; `write_readme` writes
+checkpoints/README.md from the cards inside every shipped checkpoint, so shipping one policy keeps the
+others' sections.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import shlex
+import time
+from pathlib import Path
+
+from vbcom.shipping import ROLES, shipped_checkpoints
+
+FINAL_WINDOW = 50  # iterations: the "final" value of a curve is its mean over the last ones logged
+TAGS = {"reward": "Train/mean_reward", "episode_length": "Train/mean_episode_length",
+        "terrain_level": "Parkour/terrain_level", "goals": "Parkour/goals_reached",
+        "success": "Parkour/success_rate", "fps": "Perf/total_fps", "collect": "Perf/collection_time",
+        "learn": "Perf/learning_time"}
+CURVES = (("reward", "mean reward"), ("goals", "goals reached (%)"), ("terrain_level", "terrain level (row)"),
+          ("episode_length", "mean episode length (steps)"))
+RUN_OPTIONS = (("num_envs", "--num-envs"), ("seed", "--seed"), ("device", "--device"))
+
+
+def cpu_model() -> str:
+    """The CPU model and logical core count of this machine (Linux /proc/cpuinfo, else platform)."""
+    import os
+
+    name = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name or platform.processor() or platform.machine()}, {os.cpu_count()} logical cores"
+
+
+def read_scalars(run_dirs: list[str | Path], until: int) -> dict[str, dict[int, float]]:
+    """name (TAGS key) -> {iteration index: value} from the event files of `run_dirs`, indices < `until`."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    merged: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in TAGS}
+    for run_dir in run_dirs:
+        if not Path(run_dir).is_dir():
+            raise ValueError(f"--logs {run_dir}: not a directory (the run folder with the TensorBoard event files)")
+        acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+        acc.Reload()
+        present = set(acc.Tags().get("scalars", []))
+        for name, tag in TAGS.items():
+            if tag not in present:
+                continue
+            for ev in acc.Scalars(tag):
+                old = merged[name].get(ev.step)
+                if ev.step < until and (old is None or ev.wall_time >= old[0]):
+                    merged[name][ev.step] = (ev.wall_time, float(ev.value))
+    return {name: {step: v for step, (_, v) in sorted(series.items())} for name, series in merged.items()}
+
+
+def _final(series: dict[int, float], scale: float = 1.0) -> float | None:
+    if not series:
+        return None
+    values = list(series.values())[-FINAL_WINDOW:]
+    return scale * sum(values) / len(values)
+
+
+def set_overrides(config: dict) -> list[str]:
+    """The `--set key=value` list that turns cfg/'s defaults for the run's robot, policy and terrain into the
+    checkpoint's configuration (run section and train.max_iterations excluded: they are options)."""
+    from vbcom.config import compose
+
+    run = config["run"]
+    default = compose(run["robot"], config["policy"]["type"], run["terrain"])
+    found = {k: v for k, v in config.items() if k != "run"}
+    out: list[str] = []
+
+    def walk(a, b, prefix):
+        for key, value in a.items():
+            path = f"{prefix}{key}"
+            if path == "train.max_iterations":
+                continue
+            other = b.get(key) if isinstance(b, dict) else None
+            if isinstance(value, dict) and isinstance(other, dict) and set(value) == set(other):
+                walk(value, other, path + ".")
+            elif value != other:
+                out.append(f"{path}={json.dumps(value, separators=(',', ':'))}")
+
+    walk(found, default, "")
+    return out
+
+
+def train_commands(config: dict, iterations: int, shipped: str | Path) -> dict[str, str]:
+    """`resume`: continue from the shipped file (fresh optimisers); `reproduce`: the same configuration
+    trained from scratch for the same number of iterations."""
+    run = config["run"]
+    base = ["python", "train.py", "--robot", run["robot"], "--policy", config["policy"]["type"],
+            "--terrain", run["terrain"]]
+    for key, option in RUN_OPTIONS:
+        base += [option, str(run[key])]
+    sets = [part for text in set_overrides(config) for part in ("--set", text)]
+    name = f"{run['robot']}_{config['policy']['type']}"
+    resume = base + ["--resume", str(shipped), "--run-dir", f"runs/{name}_resumed",
+                     "--max-iterations", str(config["train"]["max_iterations"])] + sets
+    reproduce = base + ["--run-dir", f"runs/{name}_reproduced", "--max-iterations", str(iterations)] + sets
+    return {"resume": shlex.join(resume), "reproduce": shlex.join(reproduce)}
+
+
+def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, source: str | Path,
+               machine: str | None = None) -> tuple[dict, dict[str, dict[int, float]]]:
+    """(card, scalars): the model-card facts (plain data, stored in the slim checkpoint) and the curves."""
+    config, iterations = ckpt["config"], int(ckpt["iter"])
+    scalars = read_scalars(run_dirs, iterations)
+    per_iter = config["train"]["num_steps_per_env"] * config["run"]["num_envs"]
+    logged = sorted(set(scalars["fps"]) & set(scalars["collect"]) & set(scalars["learn"]))
+    seconds = [scalars["collect"][i] + scalars["learn"][i] for i in logged]
+    # rsl-rl logs fps = int(samples / time) per iteration, samples counting every process of a torchrun
+    logged_samples = sum(scalars["fps"][i] * s for i, s in zip(logged, seconds))
+    samples = round(logged_samples + (iterations - len(logged)) * per_iter)
+    rows = config["env"]["terrain"]["num_rows"]
+    level = _final(scalars["terrain_level"])
+    card = {
+        "robot": ckpt["meta"]["robot"], "policy_type": ckpt["meta"]["policy_type"], "source": str(source),
+        "iterations": iterations, "samples": samples, "logged_iterations": len(logged),
+        "wall_clock_hours": sum(seconds) / 3600 if logged else None,
+        "machine": machine or cpu_model(), "device": config["run"]["device"],
+        "num_envs": config["run"]["num_envs"], "terrain": config["run"]["terrain"], "terrain_rows": rows,
+        "terrain_level_final": level, "terrain_level_max": max(scalars["terrain_level"].values(), default=None),
+        "tl_final": level / (rows - 1) if level is not None and rows > 1 else None,
+        "goals_pct_final": _final(scalars["goals"], 100.0), "success_pct_final": _final(scalars["success"], 100.0),
+        "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
+        "shipped_at": time.strftime("%Y-%m-%d %H:%M"), **train_commands(config, iterations, shipped),
+    }
+    return card, scalars
+
+
+def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str) -> Path:
+    """The learning curve (reward, goals, terrain level, episode length against iteration), a small PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(8, 5), dpi=80, sharex=True)
+    for ax, (name, label) in zip(axes.flat, CURVES):
+        series = scalars.get(name, {})
+        scale = 100.0 if name == "goals" else 1.0
+        if series:
+            ax.plot(list(series), [scale * v for v in series.values()], lw=1)
+        else:
+            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+        ax.set_ylabel(label, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("iteration", fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _num(value, fmt: str, unit: str = "") -> str:
+    return "not logged" if value is None else f"{value:{fmt}}{unit}"
+
+
+def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
+    card, guard = meta.get("card") or {}, meta.get("guard")
+    rel = folder.relative_to(root)
+    lines = [f"## {meta['robot']} {role} (`{rel}/{role}.pt`)", ""]
+    if not card:
+        return "\n".join(lines + ["No model card stored in this checkpoint (ship it with ship.py).", ""])
+    hours = card["wall_clock_hours"]
+    rows = [("iterations", f"{card['iterations']}"),
+            ("samples (env steps)", f"{card['samples']:,}" + ("" if card["logged_iterations"] == card["iterations"]
+             else f" ({card['logged_iterations']} of {card['iterations']} iterations from the logs, the rest "
+                  "counted from the configuration)")),
+            ("wall-clock hours", _num(hours, ".2f") + (" (collection + learning of the logged iterations)"
+                                                     if hours is not None else "")),
+            ("machine", f"{card['machine']}; device {card['device']}, {card['num_envs']} envs"),
+            ("terrain", f"{card['terrain']}, {card['terrain_rows']} curriculum rows"),
+            (f"terrain level reached (mean row, last {FINAL_WINDOW} iterations)",
+             _num(card["terrain_level_final"], ".2f") + (f" (TL = {card['tl_final']:.2f}); highest mean row "
+                                                         f"{card['terrain_level_max']:.2f}" if card["tl_final"]
+                                                         is not None else "")),
+            (f"goals reached (last {FINAL_WINDOW} iterations)", _num(card["goals_pct_final"], ".1f", " %")),
+            (f"courses completed (last {FINAL_WINDOW} iterations)", _num(card["success_pct_final"], ".1f", " %")),
+            (f"mean reward (last {FINAL_WINDOW} iterations)", _num(card["reward_final"], ".2f")),
+            ("trained from", f"`{card['source']}` (logs: {', '.join(f'`{d}`' for d in card['log_dirs'])}), "
+                             f"shipped {card['shipped_at']}")]
+    if guard:
+        rows.append(("joint-speed guard (VBComPolicy default)",
+                     f"{guard['max_joint_speed']:.2f} rad/s: 99th percentile of the largest joint speed per step, "
+                     f"{guard.get('steps', '?')} robot-steps on {', '.join(guard.get('terrains', []))}"))
+    lines += ["| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
+    lines += ["", f"![{role} learning curve]({rel}/{role}_curve.png)", "",
+              "Resume (fresh optimisers; the full training state stays in runs/, out of git):", "",
+              "```", card["resume"], "```", "", "Reproduce from scratch:", "", "```", card["reproduce"], "```", ""]
+    return "\n".join(lines)
+
+
+HEADER = """# Shipped checkpoints
+
+Trained policies shipped with the library, one folder per robot: `<robot>/{vision,blind,noisy}.pt`. They are
+*slim* checkpoints (vbcom/shipping.py): weights, observation normalisers, the resolved configuration and
+meta, no optimiser state. `vbcom.checkpoint.load_policy`, `VBComPolicy.from_checkpoints` and
+`python play.py` (which loads them when no --vision/--blind/--noisy is given) read them; `train.py --resume`
+continues from one with fresh optimisers. The vision checkpoint stores the calibrated joint-speed guard,
+which `VBComPolicy` uses unless `max_joint_speed` is given.
+
+This file is generated by `python ship.py` from the cards stored in the checkpoints; edit ship.py's inputs,
+not this file.
+"""
+
+
+def write_readme(root: str | Path) -> Path:
+    """checkpoints/README.md: the header and one section per shipped checkpoint under `root`."""
+    import torch
+
+    root = Path(root)
+    sections = [HEADER]
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        for role, path in shipped_checkpoints(folder).items():
+            meta = torch.load(path, map_location="cpu", weights_only=True)["meta"]
+            sections.append(card_section(role, meta, folder, root))
+    path = root / "README.md"
+    path.write_text("\n".join(sections))
+    return path
+
+
+__all__ = ["ROLES", "card_facts", "plot_curve", "write_readme", "set_overrides", "train_commands", "cpu_model"]
