@@ -4,8 +4,9 @@
                    [--methods vbcom,vision,blind,noisy] [--noise gaussian,forward,lateral,floating,zero]
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
-                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard]
+                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard [--write]]
 
+Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
 Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
 figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
 Every input (options, protocol file, output paths, checkpoints) is checked before any evaluation: a bad

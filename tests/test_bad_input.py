@@ -209,9 +209,11 @@ def test_play_checkpoint_that_is_no_checkpoint(tmp_path, capsys, ckpts, role, wh
     _assert_one_line(code, lines, "play.py", str(ckpts[which]), expected)
 
 
-def test_play_without_checkpoints_or_with_a_malformed_variant(tmp_path, capsys, ckpts):
+def test_play_without_checkpoints_or_with_a_malformed_variant(tmp_path, capsys, ckpts, monkeypatch):
+    monkeypatch.setattr(play, "SHIPPED_DIR", tmp_path / "checkpoints")  # none shipped: nothing to fall back on
     code, lines = _run("play.py", ["--cfg", "cfg/eval/smoke.yaml", "--out", str(tmp_path / "o")], capsys)
-    _assert_one_line(code, lines, "play.py", "no checkpoint given", "--vision")
+    _assert_one_line(code, lines, "play.py", "no shipped checkpoints in", str(tmp_path / "checkpoints" / "g1"),
+                     "--vision")
     code, lines = _run("play.py", _play(ckpts, tmp_path / "o", "--ablation", "period", "--variant", "RE5"), capsys)
     _assert_one_line(code, lines, "play.py", "--variant", "LABEL=VISION.pt,BLIND.pt", "'RE5'")
     code, lines = _run("play.py", _play(ckpts, tmp_path / "o", "--ablation", "period",

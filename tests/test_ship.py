@@ -159,10 +159,22 @@ def test_play_calibrate_guard_write_stores_it(runs, tmp_path):
 
 def test_play_loads_the_shipped_checkpoints_by_default(shipped, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(play, "SHIPPED_DIR", shipped.parent)
-    res = play.main(["--cfg", SMOKE, "--max-episode-s", "0.4", "--repeats", "1", "--out", str(tmp_path / "e"),
+    # the protocol asks for the noisy baseline too, which is not shipped: it is left out, saying so
+    protocol = tmp_path / "protocol.yaml"
+    text = Path(SMOKE).read_text()
+    assert "methods: [vbcom, vision, blind]" in text
+    protocol.write_text(text.replace("methods: [vbcom, vision, blind]", "methods: [vbcom, vision, blind, noisy]"))
+    res = play.main(["--cfg", str(protocol), "--max-episode-s", "0.4", "--repeats", "1", "--out", str(tmp_path / "e"),
                      "--no-progress"])
-    assert "using the shipped checkpoints: " + f"{shipped / 'vision.pt'}, {shipped / 'blind.pt'}" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"using the shipped checkpoints: {shipped / 'vision.pt'}, {shipped / 'blind.pt'}\n" in out
+    assert "not shipped: ['noisy']; evaluating ['vbcom', 'vision', 'blind']" in out
     assert sorted({r.label for r in res["results"]}) == ["Blind", "VB-Com", "Vision"]
+    # explicit paths win over the shipped files
+    res = play.main(["--vision", str(shipped / "vision.pt"), "--methods", "vision", "--cfg", SMOKE, "--max-episode-s",
+                     "0.4", "--repeats", "1", "--out", str(tmp_path / "f"), "--no-progress"])
+    assert "using the shipped checkpoints" not in capsys.readouterr().out
+    assert {r.label for r in res["results"]} == {"Vision"}
 
 
 def test_play_without_paths_or_shipped_files_names_the_folder(tmp_path, monkeypatch):
