@@ -1,0 +1,74 @@
+"""Evaluation hooks of `ParkourEnv`: fixed tiles without curriculum, episode recording, scripted placement.
+
+Used by vbcom/evaluation/, play.py and tests: `set_eval_mode` pins every robot to one terrain level
+(and optionally one terrain type), `clear_eval_mode` returns to training, `pop_episode_metrics` hands
+out the recorded episodes, `place_robots` puts robots at chosen poses mid-episode.
+
+A mixin rather than a helper object: these are public methods of the env (legged_gym style) acting
+on its tiles, metrics and backend. It reads `terrain`, `metrics`, `commands`, `backend`, `model`,
+`robot`, `cfg`, `floor_z`, `obstacles` and sets `eval_tiles`.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from envs.parkour_resets import ids_tensor
+from envs.parkour_state import yaw_quat
+
+
+class EvalHooksMixin:
+    """`set_eval_mode`, `clear_eval_mode`, `pop_episode_metrics` and `place_robots` of `ParkourEnv`."""
+
+    def set_eval_mode(self, level: float = 1.0, terrain_type: str | None = None, record_episodes: bool = True) -> None:
+        """Fix every robot on the row nearest `level` (TL in [0, 1]) and columns of `terrain_type`
+        (all columns when None), turn the curriculum off, record per-episode metrics, reset all."""
+        if not 0.0 <= float(level) <= 1.0:
+            raise ValueError(f"level must be a terrain level in [0, 1], got {level}")
+        row = int(np.argmin(np.abs(self.terrain.levels - float(level))))
+        types = self.terrain.col_types
+        if terrain_type is None:
+            cols = np.arange(len(types))
+        else:
+            cols = np.array([c for c, t in enumerate(types) if t == terrain_type])
+            if cols.size == 0:
+                raise ValueError(f"terrain type {terrain_type!r} has no column in this terrain; "
+                                 f"available types: {sorted(set(types))}")
+        env_cols = torch.tensor(cols[np.arange(self.num_envs) % cols.size], dtype=torch.long, device=self.device)
+        env_rows = torch.full((self.num_envs,), row, dtype=torch.long, device=self.device)
+        self.eval_tiles = (env_rows, env_cols)
+        self.metrics.recording = record_episodes
+        self.metrics.pop()
+        self.reset()
+
+    def clear_eval_mode(self) -> None:
+        """Back to training: curriculum as configured, no episode recording."""
+        self.eval_tiles = None
+        self.metrics.recording = False
+
+    def pop_episode_metrics(self) -> dict[str, np.ndarray]:
+        """Metrics of the episodes finished since the last call (see envs.episode_metrics)."""
+        return self.metrics.pop()
+
+    def place_robots(self, env_ids, xy, yaw=None) -> None:
+        """Put robots `env_ids` at world `xy` (n, 2), heading `yaw` (n,) (default: towards their current
+        goal), in the default pose at standing height above their course's floor, at rest; their
+        course, goal index and episode counters are kept (scripted scenarios, tests, evaluation)."""
+        ids = ids_tensor(env_ids, self.num_envs, self.device)
+        xy = torch.as_tensor(xy, dtype=torch.float32, device=self.device).reshape(len(ids), 2)
+        if yaw is None:
+            d = self.commands.current_goal()[ids] - xy
+            yaw = torch.atan2(d[:, 1], d[:, 0])
+        yaw = torch.as_tensor(yaw, dtype=torch.float32, device=self.device).reshape(len(ids))
+        n, a = len(ids), self.num_actions
+        qpos = np.zeros((n, self.model.nq))
+        qpos[:, 0:2] = xy.cpu().numpy()
+        qpos[:, 2] = self.floor_z[ids].cpu().numpy() + self.robot.init_height + self.cfg.init_state.height_offset
+        qpos[:, 3:7] = yaw_quat(yaw.cpu().double().numpy())
+        qpos[:, 7:7 + a] = self._default_np
+        ids_np = ids.cpu().numpy()
+        self.backend.reset(ids_np, qpos, np.zeros((n, self.model.nv)))
+        self._t_ctrl[ids.to(self._sim_device)] = self._default_ctrl
+        self.obstacles.clear(ids)
+        self.last_joint_vel[ids] = 0.0
+        self._read_state()
