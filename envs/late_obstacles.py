@@ -113,6 +113,7 @@ class LateObstacleMixin:
         self.obstacles.place(ids, center, half_t, yaw)
 
     def _set_obstacle_size(self, ids: np.ndarray, half: np.ndarray) -> None:
+        """Give simulations `ids` a box of half sizes `half`: size, bounding radius, AABB (collision reads all 3)."""
         g = self.scene.obstacle_geom_id
         size = np.array(self.backend.model_field("geom_size")[ids])
         size[:, g] = half
