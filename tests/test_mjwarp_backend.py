@@ -93,6 +93,28 @@ def _start(backends, qpos, qvel, ctrl):
         b.ctrl[:] = ctrl
 
 
+def _started(world, walk_flat=False):
+    """(names, qpos, qvel, cpu, gpu): both backends over the scene at `_starts`, default pose held;
+    `walk_flat`: the flat robot walks at 0.5 m/s (its hands meet what is put in front of it)."""
+    robot, terrain, scene = world
+    names, qpos, qvel = _starts(robot, terrain, scene.model)
+    if walk_flat:
+        qvel[names.index("flat"), 0] = 0.5
+    cpu, gpu = _pair(scene.model, len(names))
+    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+    return names, qpos, qvel, cpu, gpu
+
+
+def _policy_steps(cpu, gpu, what, n=STEPS):
+    """Step both backends `n` policy steps; after each, neither failed and they agree (yields its index)."""
+    for step in range(n):
+        cpu.step(DECIMATION)
+        gpu.step(DECIMATION)
+        assert not gpu.failed().any() and not cpu.failed().any()
+        _assert_close(cpu, gpu, f"{what} after policy step {step}")
+        yield step
+
+
 def _assert_close(cpu, gpu, what=""):
     q0, q1 = np.asarray(cpu.qpos, float), np.asarray(gpu.qpos, float)
     np.testing.assert_allclose(q1[:, 0:7], q0[:, 0:7], atol=POS_TOL, err_msg=f"base pose {what}")
@@ -110,27 +132,26 @@ def _touching(backend, cols, world, bodies):
     return {b for b in bodies if np.linalg.norm(s[cols[b]]) > 1.0}
 
 
-def test_follows_mujoco_batch_on_flat_ground_and_each_obstacle_type(world):
-    robot, terrain, scene = world
-    model = scene.model
-    names, qpos, qvel = _starts(robot, terrain, model)
-    cpu, gpu = _pair(model, len(names))
-    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+def _follow_over_starts(robot, terrain, model, names, cpu, gpu, where):
+    """Step both backends STEPS policy steps from `_starts`, close at each; each start exercised its terrain:
+    feet carry the robot everywhere, the hands met the wall (and nothing on flat ground), the robot is still
+    on top of the hurdle."""
     cols = _contact_cols(model, robot)
     feet, hands = set(robot.foot_bodies), {b for b in robot.collision_bodies if "hand" in b}
     touched = {name: set() for name in names}
-    for step in range(STEPS):
-        cpu.step(DECIMATION)
-        gpu.step(DECIMATION)
-        assert not gpu.failed().any() and not cpu.failed().any()
-        _assert_close(cpu, gpu, f"after policy step {step}")
+    for _ in _policy_steps(cpu, gpu, where):
         for i, name in enumerate(names):
             touched[name] |= _touching(gpu, cols, i, robot.collision_bodies)
-    # each start exercised its terrain: feet carry the robot everywhere, the hands met the wall
     for name in names:
         assert feet <= touched[name], (name, touched[name])
     assert hands <= touched["obstacle"] and not hands & touched["flat"]
-    assert np.asarray(gpu.qpos)[names.index("hurdle"), 2] > 2 * _box(terrain, "hurdle")[2] + 0.6  # still on top
+    assert np.asarray(gpu.qpos)[names.index("hurdle"), 2] > 2 * _box(terrain, "hurdle")[2] + 0.6
+
+
+def test_follows_mujoco_batch_on_flat_ground_and_each_obstacle_type(world):
+    robot, terrain, scene = world
+    names, _, _, cpu, gpu = _started(world)
+    _follow_over_starts(robot, terrain, scene.model, names, cpu, gpu, "on the scene's terrain")
 
 
 def test_per_course_pool_follows_mujoco_batch_after_it_moved_tiles(world):
@@ -159,31 +180,15 @@ def test_per_course_pool_follows_mujoco_batch_after_it_moved_tiles(world):
     np.testing.assert_allclose(gpu.model_field("geom_aabb"), cpu.model_field("geom_aabb"), atol=1e-6)
     np.testing.assert_allclose(gpu.model_field("geom_rbound"), cpu.model_field("geom_rbound"), atol=1e-6)
     _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
-    contact_cols = _contact_cols(model, robot)
-    feet, hands = set(robot.foot_bodies), {b for b in robot.collision_bodies if "hand" in b}
-    touched = {name: set() for name in names}
-    for step in range(STEPS):
-        cpu.step(DECIMATION)
-        gpu.step(DECIMATION)
-        assert not gpu.failed().any() and not cpu.failed().any()
-        _assert_close(cpu, gpu, f"on the course pool after policy step {step}")
-        for i, name in enumerate(names):
-            touched[name] |= _touching(gpu, contact_cols, i, robot.collision_bodies)
-    for name in names:
-        assert feet <= touched[name], (name, touched[name])
-    assert hands <= touched["obstacle"] and not hands & touched["flat"]
-    assert np.asarray(gpu.qpos)[names.index("hurdle"), 2] > 2 * _box(terrain, "hurdle")[2] + 0.6  # on the hurdle
+    _follow_over_starts(robot, terrain, model, names, cpu, gpu, "on the course pool")
     rendered = gpu.get_model(names.index("hurdle"))  # rendering draws the world's own pool
     k = physics[1].body_ids
     np.testing.assert_allclose(rendered.body_pos[k], physics[1].pos[0, cols[names.index("hurdle")]], atol=1e-6)
 
 
 def test_reset_by_mask_restores_defaults_and_leaves_other_worlds_untouched(world):
-    robot, terrain, scene = world
-    model = scene.model
-    names, qpos, qvel = _starts(robot, terrain, model)
-    cpu, gpu = _pair(model, len(names))
-    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+    robot, _, scene = world
+    _, qpos, qvel, cpu, gpu = _started(world)
     for b in (cpu, gpu):
         b.mocap_pos[:, 0] = (0.0, 0.0, 5.0)
         b.step(DECIMATION)
@@ -204,43 +209,32 @@ def test_reset_by_mask_restores_defaults_and_leaves_other_worlds_untouched(world
     np.testing.assert_allclose(np.asarray(gpu.xpos)[ids], np.asarray(cpu.xpos)[ids], atol=1e-5)  # derived at once
     for b in (cpu, gpu):
         b.ctrl[:] = robot.default_pos_array()
-    for _ in range(3):
-        cpu.step(DECIMATION)
-        gpu.step(DECIMATION)
-    _assert_close(cpu, gpu, "after the reset")
+    for _ in _policy_steps(cpu, gpu, "after the reset", 3):
+        pass
 
 
 def test_per_world_mocap_obstacle_is_felt_only_in_its_world(world):
-    robot, terrain, scene = world
-    model = scene.model
-    names, qpos, qvel = _starts(robot, terrain, model)
+    robot, _, scene = world
+    names, qpos, _, cpu, gpu = _started(world, walk_flat=True)  # its hands into the dropped box, as at the wall
     flat = names.index("flat")
-    qvel[flat, 0] = 0.5  # the flat robot walks its hands into the dropped box, as on the wall course
-    cpu, gpu = _pair(model, len(names))
-    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
     half = scene.obstacle_half_size
     for b in (cpu, gpu):
         b.mocap_pos[flat, scene.obstacle_mocap_id] = (qpos[flat, 0] + 0.35 + half[0], qpos[flat, 1], half[2])
-    cols = _contact_cols(model, robot)
+    cols = _contact_cols(scene.model, robot)
     hands = {b for b in robot.collision_bodies if "hand" in b}
     felt = np.zeros(len(names), dtype=bool)
-    for _ in range(STEPS):
-        cpu.step(DECIMATION)
-        gpu.step(DECIMATION)
-        _assert_close(cpu, gpu, "with a mocap obstacle")
+    for _ in _policy_steps(cpu, gpu, "with a mocap obstacle"):
         felt |= [bool(_touching(gpu, cols, i, hands)) for i in range(len(names))]
     assert felt[flat] and felt[names.index("obstacle")]
     assert not felt[names.index("gap")] and not felt[names.index("hurdle")]
 
 
 def test_per_world_model_fields_match_cpu_including_terrain_geoms(world):
-    robot, terrain, scene = world
+    robot, _, scene = world
     model = scene.model
-    names, qpos, qvel = _starts(robot, terrain, model)
+    names, qpos, qvel, cpu, gpu = _started(world, walk_flat=True)
     n = len(names)
     flat = names.index("flat")
-    qvel[flat, 0] = 0.5
-    cpu, gpu = _pair(model, n)
     rng = np.random.default_rng(0)
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.base_body)
     # the wall geom moved (and resized) in front of the flat robot in that world only: issue 10's per-sim boxes
@@ -278,10 +272,7 @@ def test_per_world_model_fields_match_cpu_including_terrain_geoms(world):
     cols = _contact_cols(model, robot)
     hands = {b for b in robot.collision_bodies if "hand" in b}
     felt = False
-    for _ in range(STEPS):
-        cpu.step(DECIMATION)
-        gpu.step(DECIMATION)
-        _assert_close(cpu, gpu, "with per-world fields")
+    for _ in _policy_steps(cpu, gpu, "with per-world fields"):
         felt |= bool(_touching(gpu, cols, flat, hands))
     assert felt  # the moved wall exists in the flat robot's world
     rendered = gpu.get_model(flat)
@@ -291,11 +282,7 @@ def test_per_world_model_fields_match_cpu_including_terrain_geoms(world):
 
 
 def test_unstable_world_is_reported_by_id_and_cleared_by_its_reset(world):
-    robot, terrain, scene = world
-    model = scene.model
-    names, qpos, qvel = _starts(robot, terrain, model)
-    cpu, gpu = _pair(model, len(names))
-    _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
+    _, qpos, qvel, cpu, gpu = _started(world)
     for b in (cpu, gpu):
         b.qvel[2, 8] = np.inf  # a joint velocity blows up in world 2 only
         b.step(DECIMATION)

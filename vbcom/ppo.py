@@ -215,37 +215,42 @@ class VBComPPO(PPO):
         return_minibatch = return_history.shape[0] // self.num_mini_batches
         autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
                                   enabled=self.use_mixed_precision)
+        mirror = self.estimator_mirror
+        velocity_mirror = None if mirror is None else mirror.velocity_batch
+        return_mirror = None if mirror is None else mirror.return_batch
         velocity_sum, return_sum, count = 0.0, 0.0, 0
         for _ in range(self.estimator_epochs):
             order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
             return_order = torch.randperm(self.num_mini_batches * return_minibatch, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = order[i * minibatch : (i + 1) * minibatch]
-                batch, velocity_target = history[idx], velocity_targets[idx]
-                if self.estimator_mirror is not None:
-                    batch, velocity_target = self.estimator_mirror.velocity_batch(batch, velocity_target)
-                with autocast:
-                    velocity = self.actor.estimate_velocity(batch)
-                velocity_loss = (velocity.float() - velocity_target).pow(2).mean()
-                self._step(self.velocity_optimizer, self.actor.velocity_parameters(), velocity_loss)
-                velocity_sum += velocity_loss.item()
+                velocity_sum += self._fit_minibatch(self.actor.estimate_velocity, self.velocity_optimizer,
+                                                    self.actor.velocity_parameters(), velocity_mirror,
+                                                    history[idx], velocity_targets[idx], autocast)
                 count += 1
                 if return_minibatch:
                     ridx = return_order[i * return_minibatch : (i + 1) * return_minibatch]
-                    return_batch, return_target = return_history[ridx], return_targets[ridx]
-                    if self.estimator_mirror is not None:
-                        return_batch, return_target = self.estimator_mirror.return_batch(return_batch, return_target)
-                    with autocast:
-                        estimate = self.return_estimator.forward_fp32_head(return_batch)
-                    return_loss = (estimate.float() - return_target).pow(2).mean()
-                    self._step(self.return_optimizer, list(self.return_estimator.parameters()), return_loss)
-                    return_sum += return_loss.item()
+                    return_sum += self._fit_minibatch(self.return_estimator.forward_fp32_head, self.return_optimizer,
+                                                      list(self.return_estimator.parameters()), return_mirror,
+                                                      return_history[ridx], return_targets[ridx], autocast)
         self.actor.core.velocity_estimator.update_normalization(history)
         self.return_estimator.update_normalization(history)
         losses = {"velocity_estimator": velocity_sum / count}
         if return_minibatch:
             losses["return_estimator"] = return_sum / count
         return losses
+
+    def _fit_minibatch(self, forward, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], mirror,
+                       batch: torch.Tensor, target: torch.Tensor, autocast) -> float:
+        """One mean-squared-error step of an estimator (`forward`, its optimizer and parameters) on a
+        minibatch, augmented by `mirror` first unless it is None; the loss."""
+        if mirror is not None:
+            batch, target = mirror(batch, target)
+        with autocast:
+            estimate = forward(batch)
+        loss = (estimate.float() - target).pow(2).mean()
+        self._step(optimizer, params, loss)
+        return loss.item()
 
     def _step(self, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], loss: torch.Tensor) -> None:
         optimizer.zero_grad(set_to_none=True)

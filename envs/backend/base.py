@@ -24,8 +24,8 @@ Array conventions (every backend):
 from __future__ import annotations
 
 import abc
-
 import warnings
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -33,6 +33,20 @@ import torch
 
 # MjData outputs every backend refreshes after each call; the env reads these.
 DEFAULT_OUTPUTS = ("xpos", "xquat", "site_xpos", "sensordata", "actuator_force")
+# the writable state fields (the properties below); everything else is an output
+STATE_FIELDS = ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat")
+
+
+class StaticBoxes(NamedTuple):
+    """The checked arguments of a `place_static_boxes` call, rows sorted by simulation id."""
+
+    rows: np.ndarray  # (n,) sorted simulation ids
+    body_ids: np.ndarray  # (K,) the boxes' bodies
+    geoms: np.ndarray  # (K,) their box geoms
+    pos: np.ndarray  # (n, K, 3) world centres
+    aabb: np.ndarray  # (n, K, 6) geom_aabb: centre offset 0, then the half sizes
+    # (model field, body or geom ids, (n, K, ...) values) that every backend writes
+    fields: tuple[tuple[str, np.ndarray, np.ndarray], ...]
 
 
 class SimBackend(abc.ABC):
@@ -65,30 +79,34 @@ class SimBackend(abc.ABC):
         return self.model.nu
 
     # -- state: writable live views ----------------------------------------------------------------
-    @property
     @abc.abstractmethod
+    def _state(self, name: str) -> np.ndarray:
+        """The live, writable array of state field `name` (one of STATE_FIELDS)."""
+
+    @property
     def qpos(self) -> np.ndarray:
         """(N, nq) generalised positions (live, writable)."""
+        return self._state("qpos")
 
     @property
-    @abc.abstractmethod
     def qvel(self) -> np.ndarray:
         """(N, nv) generalised velocities (live, writable)."""
+        return self._state("qvel")
 
     @property
-    @abc.abstractmethod
     def ctrl(self) -> np.ndarray:
         """(N, nu) actuator controls: position targets for position actuators (live, writable)."""
+        return self._state("ctrl")
 
     @property
-    @abc.abstractmethod
     def mocap_pos(self) -> np.ndarray:
         """(N, nmocap, 3) mocap body positions (live, writable)."""
+        return self._state("mocap_pos")
 
     @property
-    @abc.abstractmethod
     def mocap_quat(self) -> np.ndarray:
         """(N, nmocap, 4) mocap body orientations, (w, x, y, z) (live, writable)."""
+        return self._state("mocap_quat")
 
     # -- outputs: read-only, refreshed in place after every call ------------------------------------
     @abc.abstractmethod
@@ -127,7 +145,7 @@ class SimBackend(abc.ABC):
     def tensor(self, name: str) -> torch.Tensor:
         """Zero-copy torch view of state field `name` (qpos, qvel, ctrl, mocap_pos, mocap_quat; writable)
         or of output `name` (read it only), on the backend's device."""
-        array = getattr(self, name) if name in ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat") else self.output(name)
+        array = self._state(name) if name in STATE_FIELDS else self.output(name)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
             return torch.from_numpy(array)
@@ -150,14 +168,22 @@ class SimBackend(abc.ABC):
         Never raises for an unstable simulation: it is reported by `failed()` and the rest of the
         batch has stepped normally."""
 
-    @abc.abstractmethod
+    # a backend's `step` stores its outcome in `_failed` ((N,) bool) and `_messages` (id -> text)
     def failed(self) -> np.ndarray:
         """(N,) bool: simulations that went unstable in the last `step` (NaN/inf, MuJoCo warnings,
         solver errors). Their state is not meaningful until the caller resets them."""
+        return self._failed.copy()
 
-    @abc.abstractmethod
     def failure_messages(self) -> dict[int, str]:
         """Message per failed simulation id of the last `step`."""
+        return dict(self._messages)
+
+    def _forget_failures(self, ids: np.ndarray) -> None:
+        """Reset simulations `ids` are no longer failed."""
+        self._failed[ids] = False
+        if self._messages:
+            for i in np.intersect1d(ids, np.fromiter(self._messages, dtype=np.int64, count=len(self._messages))).tolist():
+                del self._messages[i]
 
     # -- per-simulation model fields (domain randomisation) ----------------------------------------
     @abc.abstractmethod
@@ -205,6 +231,20 @@ class SimBackend(abc.ABC):
                              "geom and inertial frame at the body origin")
         return geoms
 
+    def _static_boxes(self, ids, body_ids, pos, half, rgba) -> StaticBoxes | None:
+        """The checked arguments of `place_static_boxes`, or None when there is nothing to place."""
+        rows, order = self._check_ids(ids)
+        body_ids = np.asarray(body_ids)
+        geoms = self._static_box_geoms(body_ids)
+        pos, half, rgba = self._check_box_values(rows.size, body_ids.size, pos, half, rgba)
+        if rows.size == 0 or body_ids.size == 0:
+            return None
+        pos, half, rgba = pos[order], half[order], rgba[order]
+        aabb = np.concatenate([np.zeros_like(half), half], axis=2)  # centre offset 0, then the half sizes
+        fields = (("body_pos", body_ids, pos), ("geom_size", geoms, half), ("geom_rgba", geoms, rgba),
+                  ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb))
+        return StaticBoxes(rows, body_ids, geoms, pos, aabb, fields)
+
     def _check_box_values(self, n: int, k: int, pos, half, rgba) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         out = []
         for name, value, width in (("pos", pos, 3), ("half", half, 3), ("rgba", rgba, 4)):
@@ -233,15 +273,65 @@ class SimBackend(abc.ABC):
 
         The base's free joint must be the model's first joint (the robots/ contract: qvel[0:3] is the
         base's world-frame linear velocity). The change acts from the next `step`."""
+        ids, dvel = self._check_push(ids, dvel)
+        self.qvel[ids, 0:3] += dvel
+
+    def _check_push(self, ids, dvel) -> tuple[np.ndarray, np.ndarray]:
         ids = np.asarray(ids)
         dvel = np.asarray(dvel, dtype=np.float64)
         if ids.ndim != 1 or dvel.shape != (ids.shape[0], 3):
             raise ValueError(f"push: ids must be (n,) and dvel (n, 3); got {ids.shape} and {dvel.shape}")
         if self.model.njnt == 0 or self.model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
             raise ValueError("push: the model's first joint must be the base's free joint")
-        self.qvel[ids, 0:3] += dvel
+        return ids, dvel
 
     # -- helpers --------------------------------------------------------------------------------
+    @staticmethod
+    def _check_construction(model, num_envs, num_threads) -> None:
+        """The constructor arguments every backend takes."""
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if int(num_threads) < 1:
+            raise ValueError(f"num_threads must be >= 1, got {num_threads} (0 = 'all CPUs' is not allowed: be explicit)")
+
+    @staticmethod
+    def _check_nstep(nstep) -> int:
+        nstep = int(nstep)
+        if nstep < 1:
+            raise ValueError(f"nstep must be >= 1, got {nstep}")
+        return nstep
+
+    def _check_reset(self, ids, qpos, qvel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sorted ids, their qpos and qvel rows in that order) after checking `reset`'s arguments;
+        with no ids, nothing else is checked."""
+        ids, order = self._check_ids(ids)
+        if ids.size == 0:
+            return ids, qpos, qvel
+        qpos = np.asarray(qpos, dtype=np.float64)
+        qvel = np.asarray(qvel, dtype=np.float64)
+        if qpos.shape != (ids.size, self.nq) or qvel.shape != (ids.size, self.nv):
+            raise ValueError(f"reset: qpos must be ({ids.size}, {self.nq}) and qvel ({ids.size}, {self.nv}); "
+                             f"got {qpos.shape} and {qvel.shape}")
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            raise ValueError("reset: qpos/qvel contain NaN or inf")
+        return ids, qpos[order], qvel[order]
+
+    def _check_field_values(self, name: str, values, field_shape: tuple, ids) -> tuple[np.ndarray | None, np.ndarray]:
+        """(sorted ids or None for all simulations, `values` in their order) of a `set_model_field` call,
+        after checking that `values` has one row per simulation of the field's shape `field_shape`."""
+        values = np.asarray(values)
+        if ids is None:
+            rows, order, nrows = None, slice(None), self.num_envs
+        else:
+            rows, order = self._check_ids(ids)
+            nrows = rows.size
+        want = (nrows, *field_shape)
+        if values.shape != want:
+            raise ValueError(f"set_model_field({name!r}): values must have shape {want}, got {values.shape}")
+        return rows, values[order]
+
     def _check_sim(self, sim: int) -> int:
         sim = int(sim)
         if not 0 <= sim < self.num_envs:

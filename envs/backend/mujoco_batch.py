@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
-from envs.backend.base import DEFAULT_OUTPUTS, SimBackend
+from envs.backend.base import DEFAULT_OUTPUTS, STATE_FIELDS, SimBackend
 
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
@@ -51,17 +51,11 @@ class MujocoBatchBackend(SimBackend):
         num_threads: int = 1,
         outputs: Iterable[str] = DEFAULT_OUTPUTS,
     ):
-        if not isinstance(model, mujoco.MjModel):
-            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        if int(num_threads) < 1:
-            raise ValueError(f"num_threads must be >= 1, got {num_threads} (0 = 'all CPUs' is not allowed: be explicit)")
+        self._check_construction(model, num_envs, num_threads)
         self._model = model
         self._batch = mjbatch.Batch(model, int(num_envs), int(num_threads), persistent=True)
         b = self._batch
-        self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
-        self._mocap_pos, self._mocap_quat = b.bind("mocap_pos"), b.bind("mocap_quat")
+        self._states = {name: b.bind(name) for name in STATE_FIELDS}
         self._outputs: dict[str, np.ndarray] = {}
         for name in outputs:
             self.output(name)
@@ -94,25 +88,8 @@ class MujocoBatchBackend(SimBackend):
         return self._batch
 
     # -- state ----------------------------------------------------------------------------------
-    @property
-    def qpos(self) -> np.ndarray:
-        return self._qpos
-
-    @property
-    def qvel(self) -> np.ndarray:
-        return self._qvel
-
-    @property
-    def ctrl(self) -> np.ndarray:
-        return self._ctrl
-
-    @property
-    def mocap_pos(self) -> np.ndarray:
-        return self._mocap_pos
-
-    @property
-    def mocap_quat(self) -> np.ndarray:
-        return self._mocap_quat
+    def _state(self, name: str) -> np.ndarray:
+        return self._states[name]
 
     def output(self, name: str) -> np.ndarray:
         out = self._outputs.get(name)
@@ -128,34 +105,19 @@ class MujocoBatchBackend(SimBackend):
 
     # -- stepping -------------------------------------------------------------------------------
     def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        ids, order = self._check_ids(ids)
+        ids, qpos, qvel = self._check_reset(ids, qpos, qvel)
         if ids.size == 0:
             return
-        qpos = np.asarray(qpos, dtype=np.float64)
-        qvel = np.asarray(qvel, dtype=np.float64)
-        if qpos.shape != (ids.size, self.nq) or qvel.shape != (ids.size, self.nv):
-            raise ValueError(
-                f"reset: qpos must be ({ids.size}, {self.nq}) and qvel ({ids.size}, {self.nv}); "
-                f"got {qpos.shape} and {qvel.shape}"
-            )
-        qpos, qvel = qpos[order], qvel[order]
-        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
-            raise ValueError("reset: qpos/qvel contain NaN or inf")
         b = self._batch
         b.reset(ids, stage=_STAGE_NONE)
-        self._qpos[ids] = qpos
-        self._qvel[ids] = qvel
+        self.qpos[ids] = qpos
+        self.qvel[ids] = qvel
         b.forward(ids, stage=_STAGE_VEL)
-        self._failed[ids] = False
-        if self._messages:
-            for i in np.intersect1d(ids, np.fromiter(self._messages, dtype=np.int64, count=len(self._messages))).tolist():
-                del self._messages[i]
+        self._forget_failures(ids)
         self._warn_seen[ids] = self._warning_counts()[ids]
 
     def step(self, nstep: int = 1) -> None:
-        nstep = int(nstep)
-        if nstep < 1:
-            raise ValueError(f"nstep must be >= 1, got {nstep}")
+        nstep = self._check_nstep(nstep)
         failed = np.zeros(self.num_envs, dtype=bool)
         messages: dict[int, str] = {}
         try:
@@ -174,7 +136,7 @@ class MujocoBatchBackend(SimBackend):
             names = ", ".join(_WARNING_NAMES[int(w)] for w in _FAILURE_WARNINGS[rose[i]])
             messages[i] = f"MuJoCo warning {names} (MuJoCo reset this simulation's state to the model defaults)"
         failed |= warned
-        nonfinite = ~(np.isfinite(self._qpos).all(axis=1) & np.isfinite(self._qvel).all(axis=1))
+        nonfinite = ~(np.isfinite(self.qpos).all(axis=1) & np.isfinite(self.qvel).all(axis=1))
         for i in np.flatnonzero(nonfinite & ~failed).tolist():
             messages[i] = "non-finite qpos/qvel"
         failed |= nonfinite
@@ -184,50 +146,28 @@ class MujocoBatchBackend(SimBackend):
     def _warning_counts(self) -> np.ndarray:
         return self._batch.warning[:, _FAILURE_WARNINGS, 1].copy()
 
-    def failed(self) -> np.ndarray:
-        return self._failed.copy()
-
-    def failure_messages(self) -> dict[int, str]:
-        return dict(self._messages)
-
     # -- per-simulation model fields --------------------------------------------------------------
     def set_model_field(self, name: str, values: np.ndarray, ids: np.ndarray | None = None) -> None:
         field = self._expand(name)
-        values = np.asarray(values)
-        if ids is None:
-            rows, order = slice(None), slice(None)
-            nrows = self.num_envs
-        else:
-            rows, order = self._check_ids(ids)
-            nrows = rows.size
-        want = (nrows, *field.shape[1:])
-        if values.shape != want:
-            raise ValueError(f"set_model_field({name!r}): values must have shape {want}, got {values.shape}")
-        if nrows == 0:
+        rows, values = self._check_field_values(name, values, field.shape[1:], ids)
+        if values.shape[0] == 0:
             return
-        field[rows] = values[order]
+        field[slice(None) if rows is None else rows] = values
         if name in mujoco.MjModel._setconst_inputs:  # noqa: SLF001 - MuJoCo's list of mj_setConst inputs
-            self._batch.set_const(None if ids is None else rows)
+            self._batch.set_const(rows)
 
     def place_static_boxes(self, ids, body_ids, pos, half, rgba) -> None:
         """See SimBackend: writes body_pos, geom_size/rgba/rbound/aabb and the body's one-leaf bvh_aabb
         (MuJoCo's midphase reads the BVH, stored in the inertial frame, here the body origin)."""
-        rows, order = self._check_ids(ids)
-        body_ids = np.asarray(body_ids)
-        geoms = self._static_box_geoms(body_ids)
-        pos, half, rgba = self._check_box_values(rows.size, body_ids.size, pos, half, rgba)
-        if rows.size == 0 or body_ids.size == 0:
+        boxes = self._static_boxes(ids, body_ids, pos, half, rgba)
+        if boxes is None:
             return
-        m = self._model
+        m, body_ids = self._model, boxes.body_ids
         if not (m.body_bvhnum[body_ids] == 1).all():
             bad = int(body_ids[m.body_bvhnum[body_ids] != 1][0])
             raise ValueError(f"place_static_boxes: body id {bad} must hold exactly one BVH leaf (its one box)")
-        pos, half, rgba = pos[order], half[order], rgba[order]
-        aabb = np.concatenate([np.zeros_like(half), half], axis=2)  # centre offset 0, then the half sizes
-        r = rows[:, None]
-        for name, cols, values in (("body_pos", body_ids, pos), ("geom_size", geoms, half), ("geom_rgba", geoms, rgba),
-                                   ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb),
-                                   ("bvh_aabb", m.body_bvhadr[body_ids], aabb)):
+        r = boxes.rows[:, None]
+        for name, cols, values in (*boxes.fields, ("bvh_aabb", m.body_bvhadr[body_ids], boxes.aabb)):
             self._expand(name)[r, cols] = values
 
     def model_field(self, name: str) -> np.ndarray:
