@@ -19,6 +19,9 @@ Kernels are compiled on first use and cached on disk in Warp's kernel cache (`WA
 ~/.cache/warp/<version>), so a second start skips the compile. On CUDA the `nstep` substeps of a
 `step` are captured once into a CUDA graph and replayed; replacing a model array (the first per-world
 write of a field) drops the graph and the next step captures a new one.
+
+The per-world model fields (domain randomisation, per-world terrain) are in mjwarp_model_fields.py, the
+optional import of the extra in warp_import.py.
 """
 from __future__ import annotations
 
@@ -35,6 +38,8 @@ from envs.backend.warp_import import IMPORT_ERROR, available, mjw, require, wp  
 
 # acceleration-stage outputs that mujoco_warp.reset_data leaves as they were; the contract zeroes them
 _ACC_OUTPUTS = ("actuator_force", "qfrc_actuator", "qfrc_constraint", "qfrc_smooth", "cacc", "cfrc_int", "cfrc_ext")
+
+
 class MjWarpBackend(MjWarpModelFields, SimBackend):
     """`num_envs` worlds of `model` in MuJoCo Warp on `device` (see the module docstring for the contract)."""
 
