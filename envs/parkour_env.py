@@ -208,6 +208,12 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         self.obstacles.tick()
         reached = self.commands.update(self.base_pos[:, :2], self.base_yaw)
 
+        # terminations first: the `termination` reward term reads them
+        roll, pitch = roll_pitch_from_quat(self.base_quat)
+        fails, parts = compute_failures(
+            TerminationInputs(base_pos=self.base_pos, base_height=self.base_height, roll=roll, pitch=pitch,
+                              floor_z=self.floor_z), self.cfg.termination)
+
         # rewards
         joint_acc = (self.joint_vel - self.last_joint_vel) / self.dt
         feet_forces = self.contact_forces[:, self._feet_in_collision]
@@ -227,7 +233,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
             feet_pos=self.feet_pos, knee_pos=self.knee_pos, feet_sole_z=self.feet_sole_z,
             arm_joint_ids=self._group_ids["arm_joints"], hip_joint_ids=self._group_ids["hip_joints"],
             waist_joint_ids=self._group_ids["waist_joints"], base_height_target=float(self.robot.base_height_target),
-            min_feet_distance=float(self.robot.min_feet_distance), params=self.reward_computer.params,
+            min_feet_distance=float(self.robot.min_feet_distance), terminated=fails,
+            params=self.reward_computer.params,
         )
         rewards, per_term = self.reward_computer.compute(inputs)
         # the env fills RewardInputs the same way every step: its shapes are checked on the first step only
@@ -238,11 +245,6 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
             self._episode_sum_rows += terms.masked_fill_(failed, 0.0)
         self.rew_buf = rewards
 
-        # terminations
-        roll, pitch = roll_pitch_from_quat(self.base_quat)
-        fails, parts = compute_failures(
-            TerminationInputs(base_pos=self.base_pos, base_height=self.base_height, roll=roll, pitch=pitch,
-                              floor_z=self.floor_z), self.cfg.termination)
         fails = fails | failed
         success = self.commands.course_complete() & ~fails
         timeouts = time_out(self.episode_length_buf, self.episode_limit) & ~fails & ~success

@@ -172,6 +172,9 @@ def test_robot_over_a_gap_falls_in_and_terminates(g1):
     assert extras["episode_metrics"]["fell"][0]
     # it fell ~1.1 m (0.8 m standing + 0.3 m below the floor): free fall takes sqrt(2 * 1.1 / g) = 0.47 s
     assert 15 <= step <= 40
+    # the termination penalty, once, on the failure step: weight x dt over the logged episode seconds
+    weight = g1.reward_weights["termination"]
+    assert extras["log"]["Episode_Reward/termination"] == pytest.approx(weight * env.dt / env.cfg.episode_length_s)
 
 
 def test_completing_the_course_is_a_success_not_a_failure(g1):
@@ -188,6 +191,7 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     # bootstrapped like a time-out (rsl-rl's PPO adds gamma * V on time_outs), still told apart by "success"
     assert extras["success"][0] and extras["time_outs"][0]
     assert not any(bool(m[0]) for m in extras["terminations"].values())
+    assert float(extras["log"]["Episode_Reward/termination"]) == 0.0  # finishing is no failure
     ep = extras["episode_metrics"]
     assert ep["success"].tolist() == [True] and ep["fell"].tolist() == [False]
     assert ep["goals_reached"].tolist() == [8] and float(ep["goals_fraction"][0]) == 1.0

@@ -41,7 +41,7 @@ def neutral_state() -> RewardInputs:
         knee_pos=torch.tensor([[[0.0, 0.1, 0.45], [0.0, -0.1, 0.45]]] * N),
         feet_sole_z=torch.full((N, 2, K), 0.02),
         arm_joint_ids=torch.tensor([4, 5]), hip_joint_ids=torch.tensor([0, 1]), waist_joint_ids=torch.tensor([2]),
-        base_height_target=0.728, min_feet_distance=0.18,
+        base_height_target=0.728, min_feet_distance=0.18, terminated=torch.zeros(N, dtype=torch.bool),
     )
 
 
@@ -96,6 +96,9 @@ CASES = {
         ("defined and bounded at v_c = 0",
          _set(base_lin_vel_world=[[0.3, 0.0, 0.0], [-0.2, 0.0, 0.0]], command_vel=[0.0, 0.0]),
          [0.0, -2.0]),
+    ],
+    "termination": [
+        ("1 on a failure step, 0 otherwise", _set(terminated=[True, False]), [1.0, 0.0]),
     ],
     "tracking_yaw": [
         ("exp(-|delta_yaw|)", _set(delta_yaw=[0.5, -1.0]), [0.6065306597, 0.3678794412]),
@@ -241,7 +244,20 @@ def test_registry_holds_the_paper_table():
              "dof_vel", "torques", "action_rate", "dof_pos_limits", "dof_vel_limits", "torque_limits", "base_height",
              "feet_air_time", "feet_stumble", "arm_joint_deviation", "hip_joint_deviation", "waist_joint_deviation",
              "feet_distance", "feet_lateral_distance", "knee_lateral_distance", "feet_ground_parallel"}
-    assert set(REWARDS) == paper
+    # termination (legged_gym's) is our one addition to the paper's table (cfg/robot/*.yaml says why)
+    assert set(REWARDS) == paper | {"termination"}
+
+
+def test_termination_needs_the_failure_flags_and_is_never_clipped():
+    s = neutral_state()
+    s.terminated = None
+    with pytest.raises(ValueError, match="termination reward term needs RewardInputs.terminated"):
+        REWARDS["termination"](s)
+    s = neutral_state()
+    s.terminated = torch.tensor([True, False])
+    # a task term: counted in full even where the regularisation clip floors the rest (-200 x 0.02 = -4)
+    total, _ = RewardComputer({"tracking_yaw": 2.0, "termination": -200.0, "orientation": -2.0}, dt=0.02).compute(s)
+    torch.testing.assert_close(total, torch.tensor([2.0 * 0.02 - 4.0, 2.0 * 0.02]))
 
 
 @pytest.mark.parametrize("name", sorted(NEUTRAL))

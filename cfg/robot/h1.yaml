@@ -135,6 +135,11 @@ reward_weights:
   tracking_goal_vel: 5.0
   tracking_yaw: 5.0
   collision: -15.0
+  # Not in the paper's table (our addition, legged_gym's `termination` term and scale): -200 x dt = -4 on
+  # the step a robot fails (fall, roll/pitch, gap). Without it a robot that lunges at the goal collects
+  # goal-velocity reward until it hits the ground; G1 blind on flat plateaued at 1.5 s episodes for
+  # 1.2 M samples (runs of bench/learning_curve.py). -4 is ~50 steps of perfect goal and yaw tracking.
+  termination: -200.0
   lin_vel_z: -1.0
   ang_vel_xy: -0.05
   orientation: -2.0

@@ -50,6 +50,9 @@ class RewardInputs:
     waist_joint_ids: torch.Tensor  # (n_waist,) int64 action indices of waist joints (may be empty)
     base_height_target: float  # m, h_target (RobotCfg.base_height_target)
     min_feet_distance: float  # m, d_min for the feet/knee distance terms (RobotCfg.min_feet_distance)
+    # (N,) bool, the step ends the episode as a failure (fall, roll/pitch, gap; not a time-out or a finished
+    # course); None only for callers that weight no `termination` term (the env always fills it)
+    terminated: torch.Tensor | None = None
     params: RewardParamsCfg = field(default_factory=RewardParamsCfg)  # thresholds; RewardComputer sets its own
 
     def validate(self) -> None:
@@ -78,6 +81,10 @@ class RewardInputs:
                 problems.append(f"{name}: expected a 1-D int64 tensor of action indices")
             elif ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= a):
                 problems.append(f"{name}: indices must be in [0, {a}), got {ids.tolist()}")
+        t = self.terminated
+        if t is not None and (not isinstance(t, torch.Tensor) or tuple(t.shape) != (n,) or t.dtype != torch.bool):
+            problems.append(f"terminated: expected a (N,) = ({n},) bool tensor or None, got "
+                            f"{tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__}")
         for name in ("base_height_target", "min_feet_distance"):
             if not isinstance(getattr(self, name), (int, float)):
                 problems.append(f"{name}: expected a float, got {type(getattr(self, name)).__name__}")

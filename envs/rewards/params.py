@@ -46,8 +46,9 @@ class RewardParamsCfg:
     # Per-term episode logs stay unclipped; the share of steps whose regularisation was clipped is logged.
     reward_clip: str = "regularisation"
     regularisation_floor: float = 0.5
-    # The task terms (the paper's goal velocity, yaw tracking and collision): never clipped.
-    task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision")
+    # The task terms (the paper's goal velocity, yaw tracking and collision, and our termination penalty):
+    # never clipped.
+    task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision", "termination")
 
     def __post_init__(self) -> None:
         for name in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor", "soft_torque_limit_factor"):

@@ -73,6 +73,17 @@ def collision(s: RewardInputs) -> torch.Tensor:
     return torch.sum(over & ~s.foot_body_mask, dim=-1).to(torch.float32)
 
 
+@reward("termination")
+def termination(s: RewardInputs) -> torch.Tensor:
+    """1 on the step a robot fails (fall, roll/pitch, gap), else 0: legged_gym's `termination` term. Not in
+    the paper's table (our addition, cfg/robot/*.yaml says why): without it a robot that lunges towards
+    the goal collects goal-velocity reward until it hits the ground, a local optimum that held the
+    episode length at ~1.5 s on flat ground."""
+    if s.terminated is None:
+        raise ValueError("the termination reward term needs RewardInputs.terminated (N,) bool")
+    return s.terminated.to(torch.float32)
+
+
 # ---------------------------------------------------------------- regularisation rewards
 
 @reward("lin_vel_z")
