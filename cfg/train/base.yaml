@@ -75,7 +75,7 @@ estimators:
 symmetry:
   # Left-right mirror symmetry (rsl-rl's symmetry extension, vbcom/symmetry.py; the maps of every observation
   # group and of the actions come from the robot's MJCF and the env's layout, envs/observation_mirror.py,
-  # and are checked at start-up). Off by default until the learning benchmark decides.
+  # and are checked at start-up). Off by default: see the measurements below.
   # First side-by-side check (bench/learning_check.py --robot g1 --policy blind --num-envs 128 --threads 1
   # --precision bf16, with and without --set train.symmetry.use_data_augmentation=true, both runs at once on
   # the 2 shared cores under heavy load from other jobs, one seed, read from the per-iteration printout as
@@ -83,7 +83,14 @@ symmetry:
   # without, episode length 75 vs 76 steps, velocity-estimator loss 0.005 vs 0.006, goals reached 0 % in
   # both (before issue 9's section-1 fixes); an iteration took 1.37x as long (8.7 s vs 6.4 s), so at equal
   # wall-clock (1183 s) augmentation was at iteration 135 (reward 2.71), no augmentation at 185 (2.48).
-  # Too short and too noisy to choose the default.
+  # Second check, after issue 9's fixes (bench/learning_curve.py --robot g1 --policy blind --terrain flat
+  # --num-envs 256 --threads 1 --update-threads 1 --precision bf16 --seed 1, with and without augmentation,
+  # both at once on the 2-core AMX Xeon, 9.2 min each): at equal samples the episode length was the same
+  # (1.19 vs 1.21 s at iterations 20-30, 1.31 vs 1.29 s at 50-60, with vs without), but an iteration took
+  # 1.5x as long with augmentation (83 vs 126 iterations in 9.2 min), so at equal wall-clock the plain run
+  # was ahead (1.54 vs 1.48 s over the last 10 iterations). On a 2-core CPU augmentation buys nothing per
+  # sample early on and costs wall-clock: the default stays off. Worth re-measuring once policies walk
+  # (symmetry mostly pays for gait quality) and on a GPU, where the doubled update is cheap.
   # use_data_augmentation: every PPO minibatch also holds its mirror image (doubles the PPO update's work).
   use_data_augmentation: false
   # use_mirror_loss: add mirror_loss_coeff * MSE(pi(mirror(o)), mirror(pi(o))) on the action means;
