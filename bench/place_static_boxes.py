@@ -40,21 +40,20 @@ def main() -> None:
     phys = terrain_physics(Terrain(cfg), "course", 1.0)
     be = MujocoBatchBackend(build_scene(robots.load("g1"), phys, SimCfg()).model, args.num_envs, 1)
     phys.bind(be)
-    m, k = be.model, phys.body_ids
-    g, bvh = m.body_geomadr[k], m.body_bvhadr[k]
+    g = phys.geom_ids
 
     def fields(ids, rows, cols):
         half = phys.half[rows, cols]
         aabb = np.concatenate([np.zeros_like(half), half], 2)
-        for name, idx, v in (("body_pos", k, phys.pos[rows, cols]), ("geom_size", g, half),
+        for name, idx, v in (("geom_pos", g, phys.pos[rows, cols]), ("geom_size", g, half),
                              ("geom_rgba", g, phys.rgba[rows, cols]), ("geom_rbound", g, np.linalg.norm(half, axis=2)),
-                             ("geom_aabb", g, aabb), ("bvh_aabb", bvh, aabb)):
+                             ("geom_aabb", g, aabb)):
             values = np.array(be.model_field(name)[ids])
             values[:, idx] = v
             be.set_model_field(name, values, ids)
 
     def place(ids, rows, cols):
-        be.place_static_boxes(ids, k, phys.pos[rows, cols], phys.half[rows, cols], phys.rgba[rows, cols])
+        be.place_static_boxes(ids, g, phys.pos[rows, cols], phys.half[rows, cols], phys.rgba[rows, cols])
 
     print(f"{_cpu_model()}; G1 course pool of {phys.size} boxes, {args.num_envs} sims, {args.repeats} repeats")
     for nids in sorted({1, min(16, args.num_envs), args.num_envs}):

@@ -123,39 +123,74 @@ def test_same_state_same_course_gives_the_same_contacts(g1, terrain):
 
 def test_placing_boxes_needs_no_constants_recomputation(g1, terrain):
     """place_static_boxes skips mj_setConst: the derived constants equal those of writing the same fields
-    with set_model_field, which recomputes them (body_pos and geom_size are mj_setConst inputs)."""
+    with set_model_field, which recomputes them (geom_pos and geom_size are mj_setConst inputs)."""
     n = 3
     fast_phys, slow_phys = (terrain_physics(terrain, "course", 1.0) for _ in range(2))
     fast, slow = _backend(g1, fast_phys, n), _backend(g1, slow_phys, n)
-    slow_phys.bind(slow)
     rows, cols = np.array([0, 1, 1]), np.array([2, 0, 1])
     fast_phys.place(np.arange(n), rows, cols)
-    k, geoms = fast_phys.body_ids, slow.model.body_geomadr[fast_phys.body_ids]
+    geoms = fast_phys.geom_ids
     half = slow_phys.half[rows, cols]
     aabb = np.concatenate([np.zeros_like(half), half], axis=2)
-    for name, idx, value in (("body_pos", k, slow_phys.pos[rows, cols]), ("geom_size", geoms, half),
-                             ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb),
-                             ("bvh_aabb", slow.model.body_bvhadr[k], aabb), ("geom_rgba", geoms, slow_phys.rgba[rows, cols])):
+    for name, value in (("geom_pos", slow_phys.pos[rows, cols]), ("geom_size", half),
+                        ("geom_rbound", np.linalg.norm(half, axis=2)), ("geom_aabb", aabb),
+                        ("geom_rgba", slow_phys.rgba[rows, cols])):
         values = np.array(slow.model_field(name))
-        values[:, idx] = value
+        values[:, geoms] = value
         slow.set_model_field(name, values)
     for s in range(n):
         a, b = fast.get_model(s), slow.get_model(s)
-        for name in ("body_pos", "geom_size", "geom_aabb", "geom_rbound", "bvh_aabb", "geom_rgba", "body_subtreemass",
+        for name in ("geom_pos", "geom_size", "geom_aabb", "geom_rbound", "geom_rgba", "body_subtreemass",
                      "body_invweight0", "dof_invweight0", "actuator_acc0", "cam_pos0", "cam_poscom0", "light_pos0"):
             np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12, err_msg=name)
     # the boxes did move: sim 0's pool is on tile (0, 2), not parked
-    assert (fast.model_field("body_pos")[0, k[:3], 2] > PARK_Z + 1).all()
+    assert (fast.model_field("geom_pos")[0, geoms[:3], 2] > PARK_Z + 1).all()
+
+
+def test_placed_pool_bvh_bounds_exactly_its_boxes(g1, terrain):
+    """After a placement every BVH leaf of the pool body is its box and every inner node the smallest box
+    around its two children, so MuJoCo's midphase prunes exactly (a stale node would hide a box)."""
+    phys = terrain_physics(terrain, "course", 1.0)
+    be = _backend(g1, phys, 2)
+    phys.place(np.arange(2), np.array([1, 0]), np.array([0, 1]))
+    phys.place(np.arange(2), np.array([0, 1]), np.array([0, 2]))  # and again: refit over the last placement
+    for s, (r, c) in enumerate(((0, 0), (1, 2))):
+        m = be.get_model(s)
+        body = phys.body_id
+        adr, num = m.body_bvhadr[body], m.body_bvhnum[body]
+        lo, hi = {}, {}
+
+        def bounds(node):  # (lo, hi) of the subtree under `node`, from the tile's boxes alone
+            if node not in lo:
+                leaf = m.bvh_nodeid[adr + node]
+                if leaf >= 0:
+                    k = list(phys.geom_ids).index(leaf)  # bvh_nodeid: the geom id
+                    lo[node] = phys.pos[r, c, k] - phys.half[r, c, k]
+                    hi[node] = phys.pos[r, c, k] + phys.half[r, c, k]
+                else:
+                    a, b = (bounds(int(ch)) for ch in m.bvh_child[adr + node])
+                    lo[node], hi[node] = np.minimum(a[0], b[0]), np.maximum(a[1], b[1])
+            return lo[node], hi[node]
+
+        for node in range(num):
+            want_lo, want_hi = bounds(node)
+            box = m.bvh_aabb[adr + node]
+            np.testing.assert_allclose(box[:3] - box[3:], want_lo, atol=1e-12)
+            np.testing.assert_allclose(box[:3] + box[3:], want_hi, atol=1e-12)
+        assert len(lo) == num == 2 * phys.size - 1  # one tree over every slot
 
 
 def test_place_static_boxes_rejects_bodies_and_values_it_cannot_place(g1, terrain):
     phys = terrain_physics(terrain, "course", 1.0)
     be = _backend(g1, phys, 2)
-    k = phys.body_ids[:2]
+    k = phys.geom_ids[:2]
     pos, half, rgba = np.zeros((2, 2, 3)), np.full((2, 2, 3), 0.1), np.ones((2, 2, 4))
     base = mujoco.mj_name2id(be.model, mujoco.mjtObj.mjOBJ_BODY, g1.base_body)
-    with pytest.raises(ValueError, match=f"body '{g1.base_body}' .* is not a static box"):
-        be.place_static_boxes(np.arange(2), np.array([k[0], base]), pos, half, rgba)
+    robot_geom = int(be.model.body_geomadr[base])
+    with pytest.raises(ValueError, match=rf"geom .* \(id {robot_geom}\) is not a static box"):
+        be.place_static_boxes(np.arange(2), np.array([k[0], robot_geom]), pos, half, rgba)
+    with pytest.raises(ValueError, match="must not repeat a geom"):
+        be.place_static_boxes(np.arange(2), np.array([k[0], k[0]]), pos, half, rgba)
     with pytest.raises(ValueError, match=r"half must have shape \(2, 2, 3\), got \(2, 3\)"):
         be.place_static_boxes(np.arange(2), k, pos, half[:, 0], rgba)
     with pytest.raises(ValueError, match="half sizes must be > 0"):

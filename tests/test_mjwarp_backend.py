@@ -182,8 +182,8 @@ def test_per_course_pool_follows_mujoco_batch_after_it_moved_tiles(world):
     _start((cpu, gpu), qpos, qvel, robot.default_pos_array())
     _follow_over_starts(robot, terrain, model, names, cpu, gpu, "on the course pool")
     rendered = gpu.get_model(names.index("hurdle"))  # rendering draws the world's own pool
-    k = physics[1].body_ids
-    np.testing.assert_allclose(rendered.body_pos[k], physics[1].pos[0, cols[names.index("hurdle")]], atol=1e-6)
+    k = physics[1].geom_ids
+    np.testing.assert_allclose(rendered.geom_pos[k], physics[1].pos[0, cols[names.index("hurdle")]], atol=1e-6)
 
 
 def test_reset_by_mask_restores_defaults_and_leaves_other_worlds_untouched(world):

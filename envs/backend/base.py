@@ -41,11 +41,11 @@ class StaticBoxes(NamedTuple):
     """The checked arguments of a `place_static_boxes` call, rows sorted by simulation id."""
 
     rows: np.ndarray  # (n,) sorted simulation ids
-    body_ids: np.ndarray  # (K,) the boxes' bodies
-    geoms: np.ndarray  # (K,) their box geoms
+    body_ids: np.ndarray  # (B,) the distinct bodies holding the boxes
+    geoms: np.ndarray  # (K,) the box geoms
     pos: np.ndarray  # (n, K, 3) world centres
     aabb: np.ndarray  # (n, K, 6) geom_aabb: centre offset 0, then the half sizes
-    # (model field, body or geom ids, (n, K, ...) values) that every backend writes
+    # (model field, geom ids, (n, K, ...) values) that every backend writes
     fields: tuple[tuple[str, np.ndarray, np.ndarray], ...]
 
 
@@ -197,53 +197,56 @@ class SimBackend(abc.ABC):
         """(N, ...) read-only per-simulation values of MjModel field `name`."""
 
     @abc.abstractmethod
-    def place_static_boxes(self, ids: np.ndarray, body_ids: np.ndarray, pos: np.ndarray, half: np.ndarray,
+    def place_static_boxes(self, ids: np.ndarray, geom_ids: np.ndarray, pos: np.ndarray, half: np.ndarray,
                            rgba: np.ndarray) -> None:
-        """Move and resize the static boxes `body_ids` of simulations `ids` (per-simulation terrain).
+        """Move and resize the static box geoms `geom_ids` of simulations `ids` (per-simulation terrain).
 
-        Each of the K bodies `body_ids` is a child of the world without joints (so welded to it) holding
-        one box geom, centred and unrotated at the body origin, with its inertial frame there too.
-        `pos` (n, K, 3) are the boxes' world centres, `half` (n, K, 3) their half sizes, `rgba` (n, K, 4)
-        their colours, rows in the order of `ids`. The backend updates everything its collision detection
-        derives from them (bounding spheres and boxes, BVH, static geom poses) and nothing more: such a
-        body carries no degree of freedom, so no other derived constant depends on it (no full
-        mj_setConst, unlike `set_model_field` of body_pos/geom_size). Contacts use the new boxes from the
-        next `step`; body outputs (`xpos`) follow at the next `step`/`reset`."""
+        Each of the K geoms is an unrotated box of a body that is a jointless, unrotated child of the
+        world at the world origin, with its inertial frame there too (so a geom's `geom_pos` is its world
+        centre); one body may hold many of them (MuJoCo's midphase then prunes them through the body's
+        BVH). `pos` (n, K, 3) are the boxes' world centres, `half` (n, K, 3) their half sizes, `rgba`
+        (n, K, 4) their colours, rows in the order of `ids`. The backend updates everything its collision
+        detection derives from them (bounding spheres and boxes, the bodies' BVH, static geom poses) and
+        nothing more: such a body carries no degree of freedom, so no other derived constant depends on
+        it (no full mj_setConst, unlike `set_model_field` of geom_pos/geom_size). Contacts use the new
+        boxes from the next `step`."""
 
-    def _static_box_geoms(self, body_ids: np.ndarray) -> np.ndarray:
-        """The box geom of each body in `body_ids`, after checking the contract of `place_static_boxes`."""
+    def _static_box_geoms(self, geom_ids: np.ndarray) -> np.ndarray:
+        """The distinct bodies of the box geoms `geom_ids`, after checking the contract of `place_static_boxes`."""
         m = self.model
-        body_ids = np.asarray(body_ids)
-        if body_ids.ndim != 1 or (body_ids.size and not np.issubdtype(body_ids.dtype, np.integer)):
-            raise ValueError(f"place_static_boxes: body_ids must be a 1-D integer array, got {body_ids.dtype} {body_ids.shape}")
-        if body_ids.size and (body_ids.min() < 1 or body_ids.max() >= m.nbody):
-            raise ValueError(f"place_static_boxes: body ids must be in [1, {m.nbody}), got {body_ids.min()}..{body_ids.max()}")
-        geoms = m.body_geomadr[body_ids]
-        ok = ((m.body_parentid[body_ids] == 0) & (m.body_jntnum[body_ids] == 0) & (m.body_mocapid[body_ids] == -1)
-              & (m.body_geomnum[body_ids] == 1) & (m.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_BOX)
-              & (np.abs(m.geom_pos[geoms]).max(axis=1) == 0) & (np.abs(m.body_ipos[body_ids]).max(axis=1) == 0)
-              & (m.geom_quat[geoms] == (1, 0, 0, 0)).all(axis=1) & (m.body_quat[body_ids] == (1, 0, 0, 0)).all(axis=1)
-              & (m.body_iquat[body_ids] == (1, 0, 0, 0)).all(axis=1))
+        geom_ids = np.asarray(geom_ids)
+        if geom_ids.ndim != 1 or (geom_ids.size and not np.issubdtype(geom_ids.dtype, np.integer)):
+            raise ValueError(f"place_static_boxes: geom_ids must be a 1-D integer array, got {geom_ids.dtype} {geom_ids.shape}")
+        if geom_ids.size and (geom_ids.min() < 0 or geom_ids.max() >= m.ngeom):
+            raise ValueError(f"place_static_boxes: geom ids must be in [0, {m.ngeom}), got {geom_ids.min()}..{geom_ids.max()}")
+        if np.unique(geom_ids).size != geom_ids.size:
+            raise ValueError("place_static_boxes: geom_ids must not repeat a geom")
+        bodies = m.geom_bodyid[geom_ids]
+        ok = ((bodies > 0) & (m.body_parentid[bodies] == 0) & (m.body_jntnum[bodies] == 0)
+              & (m.body_mocapid[bodies] == -1) & (m.geom_type[geom_ids] == mujoco.mjtGeom.mjGEOM_BOX)
+              & (np.abs(m.body_pos[bodies]).max(axis=1) == 0) & (np.abs(m.body_ipos[bodies]).max(axis=1) == 0)
+              & (m.geom_quat[geom_ids] == (1, 0, 0, 0)).all(axis=1) & (m.body_quat[bodies] == (1, 0, 0, 0)).all(axis=1)
+              & (m.body_iquat[bodies] == (1, 0, 0, 0)).all(axis=1))
         if not ok.all():
-            bad = int(body_ids[~ok][0])
-            raise ValueError(f"place_static_boxes: body {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, bad)!r} (id {bad}) "
-                             "is not a static box: a jointless child of the world with one unrotated box geom, "
-                             "geom and inertial frame at the body origin")
-        return geoms
+            bad = int(geom_ids[~ok][0])
+            raise ValueError(f"place_static_boxes: geom {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, bad)!r} (id {bad}) "
+                             "is not a static box: an unrotated box geom of a jointless, unrotated child of the "
+                             "world at the world origin, with its inertial frame there")
+        return np.unique(bodies)
 
-    def _static_boxes(self, ids, body_ids, pos, half, rgba) -> StaticBoxes | None:
+    def _static_boxes(self, ids, geom_ids, pos, half, rgba) -> StaticBoxes | None:
         """The checked arguments of `place_static_boxes`, or None when there is nothing to place."""
         rows, order = self._check_ids(ids)
-        body_ids = np.asarray(body_ids)
-        geoms = self._static_box_geoms(body_ids)
-        pos, half, rgba = self._check_box_values(rows.size, body_ids.size, pos, half, rgba)
-        if rows.size == 0 or body_ids.size == 0:
+        geom_ids = np.asarray(geom_ids)
+        bodies = self._static_box_geoms(geom_ids)
+        pos, half, rgba = self._check_box_values(rows.size, geom_ids.size, pos, half, rgba)
+        if rows.size == 0 or geom_ids.size == 0:
             return None
         pos, half, rgba = pos[order], half[order], rgba[order]
         aabb = np.concatenate([np.zeros_like(half), half], axis=2)  # centre offset 0, then the half sizes
-        fields = (("body_pos", body_ids, pos), ("geom_size", geoms, half), ("geom_rgba", geoms, rgba),
-                  ("geom_rbound", geoms, np.linalg.norm(half, axis=2)), ("geom_aabb", geoms, aabb))
-        return StaticBoxes(rows, body_ids, geoms, pos, aabb, fields)
+        fields = (("geom_pos", geom_ids, pos), ("geom_size", geom_ids, half), ("geom_rgba", geom_ids, rgba),
+                  ("geom_rbound", geom_ids, np.linalg.norm(half, axis=2)), ("geom_aabb", geom_ids, aabb))
+        return StaticBoxes(rows, bodies, geom_ids, pos, aabb, fields)
 
     def _check_box_values(self, n: int, k: int, pos, half, rgba) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         out = []

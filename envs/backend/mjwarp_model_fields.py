@@ -138,11 +138,11 @@ class MjWarpModelFields:
         out_pos[rows_t[:, None], g] = geom_xpos.to(out_pos.dtype)
         out_mat[rows_t[:, None], g] = geom_xmat.to(out_mat.dtype)
 
-    def place_static_boxes(self, ids, body_ids, pos, half, rgba) -> None:
-        """See SimBackend: writes body_pos, geom_size/rgba/rbound/aabb (what MuJoCo Warp's broadphase and
+    def place_static_boxes(self, ids, geom_ids, pos, half, rgba) -> None:
+        """See SimBackend: writes geom_pos/size/rgba/rbound/aabb (what MuJoCo Warp's broadphase and
         narrowphase read; it has no body BVH) and the boxes' world poses geom_xpos/geom_xmat, which its
-        kinematics never recomputes for geoms welded to the world."""
-        boxes = self._static_boxes(ids, body_ids, pos, half, rgba)
+        kinematics never recomputes for geoms welded to the world (their body sits at the origin)."""
+        boxes = self._static_boxes(ids, geom_ids, pos, half, rgba)
         if boxes is None:
             return
         r, g = self._index(boxes.rows)[:, None], self._index(boxes.geoms)

@@ -156,19 +156,33 @@ class MujocoBatchBackend(SimBackend):
         if name in mujoco.MjModel._setconst_inputs:  # noqa: SLF001 - MuJoCo's list of mj_setConst inputs
             self._batch.set_const(rows)
 
-    def place_static_boxes(self, ids, body_ids, pos, half, rgba) -> None:
-        """See SimBackend: writes body_pos, geom_size/rgba/rbound/aabb and the body's one-leaf bvh_aabb
-        (MuJoCo's midphase reads the BVH, stored in the inertial frame, here the body origin)."""
-        boxes = self._static_boxes(ids, body_ids, pos, half, rgba)
+    def place_static_boxes(self, ids, geom_ids, pos, half, rgba) -> None:
+        """See SimBackend: writes geom_pos/size/rgba/rbound/aabb, then refits the BVH of each body holding
+        the boxes (bvh_aabb, in the body's inertial frame = the world frame here): leaves from the geoms'
+        boxes, inner nodes as the union of their children. The tree's shape stays the compiled one, so
+        pruning is exact for any placement (only its tightness depends on which box sits in which slot)."""
+        boxes = self._static_boxes(ids, geom_ids, pos, half, rgba)
         if boxes is None:
             return
-        m, body_ids = self._model, boxes.body_ids
-        if not (m.body_bvhnum[body_ids] == 1).all():
-            bad = int(body_ids[m.body_bvhnum[body_ids] != 1][0])
-            raise ValueError(f"place_static_boxes: body id {bad} must hold exactly one BVH leaf (its one box)")
         r = boxes.rows[:, None]
-        for name, cols, values in (*boxes.fields, ("bvh_aabb", m.body_bvhadr[body_ids], boxes.aabb)):
+        for name, cols, values in boxes.fields:
             self._expand(name)[r, cols] = values
+        m = self._model
+        gpos, gaabb, bvh = self._expand("geom_pos"), self._expand("geom_aabb"), self._expand("bvh_aabb")
+        for body in boxes.body_ids:
+            adr, num = m.body_bvhadr[body], m.body_bvhnum[body]
+            nodes = np.arange(adr, adr + num)
+            leaf = m.bvh_nodeid[nodes] >= 0
+            g = m.bvh_nodeid[nodes[leaf]]  # geom ids
+            bvh[r, nodes[leaf]] = np.concatenate([gpos[r, g] + gaabb[r, g, :3], gaabb[r, g, 3:]], axis=2)
+            inner = nodes[~leaf]
+            for depth in sorted(set(m.bvh_depth[inner]), reverse=True):  # children before their parents
+                at = inner[m.bvh_depth[inner] == depth]
+                c = adr + m.bvh_child[at]  # (j, 2) children, relative to the body's first node
+                a, b = bvh[r, c[:, 0]], bvh[r, c[:, 1]]
+                lo = np.minimum(a[..., :3] - a[..., 3:], b[..., :3] - b[..., 3:])
+                hi = np.maximum(a[..., :3] + a[..., 3:], b[..., :3] + b[..., 3:])
+                bvh[r, at] = np.concatenate([(lo + hi) / 2, (hi - lo) / 2], axis=2)
 
     def model_field(self, name: str) -> np.ndarray:
         if name not in mjbatch.MODEL_FIELDS:

@@ -1,12 +1,19 @@
 """Terrain physics whose cost does not grow with the terrain: each simulation holds only its own course.
 
 A robot only ever touches the tile it is on (and a margin into its neighbours). With `collision:
-course` the scene gets a pool of `size` box bodies (one box geom each, welded to the world) instead of
-the ~760 static boxes of the whole terrain, and every simulation places its pool onto its own tile at
-reset through the backend's `place_static_boxes` (envs/backend/base.py): each backend writes the
-per-simulation fields its collision detection reads (MuJoCo: body_pos, geom_size/aabb/rbound/rgba and
-the body's one-leaf BVH, stored in the body's inertial frame, which is therefore pinned to the body
-origin; MuJoCo Warp: the same geom fields and the static geoms' world poses). The pool boxes are
+course` the scene gets a pool of `size` box geoms, all held by one static body at the world origin
+(welded to the world), instead of the ~760 static boxes of the whole terrain, and every simulation places
+its pool onto its own tile at reset through the backend's `place_static_boxes` (envs/backend/base.py):
+each backend writes the per-simulation fields its collision detection reads (MuJoCo: geom_pos/size/
+aabb/rbound/rgba and a refit of the body's BVH, stored in the body's inertial frame, which is therefore
+pinned to the body origin; MuJoCo Warp: the same geom fields and the static geoms' world poses).
+
+One body rather than one body per box (the first version): every body costs kinematics, com, inertia,
+broadphase and constraint bookkeeping in every step, parked or not; measured on G1 with 36 slots, the
+one-body pool steps ~1.4x faster (bench/env_throughput.py --terrain-compare). The BVH's shape is fixed
+at compile time over slots laid out along x in slot order, and each tile fills its slots in order of
+the boxes' x centres, parked slots last, so that a subtree holds boxes near each other along the
+course and MuJoCo's midphase prunes most pairs. The pool boxes are
 exactly the terrain's boxes whose footprint overlaps the tile grown by `margin` (same centre, half sizes, friction, collision
 classes), so a robot on its course meets the same surfaces as in the global scene; unused slots are
 parked far below the ground. Beyond the margin a simulation has no ground (a robot that wanders that
@@ -25,7 +32,7 @@ import numpy as np
 
 from envs.terrain.layout import BOX_STYLE
 
-POOL_BODY_PREFIX = "course_box"
+POOL_BODY = "course_boxes"  # the body holding the pool; its geoms are course_boxes_<slot>
 PARK_Z = -50.0  # m: where unused slots wait, far below every floor and pit
 _PARK_HALF = 0.01  # m: half size of a parked slot
 
@@ -85,28 +92,32 @@ class CourseTerrainPhysics:
         for r in range(rows):
             for c in range(cols):
                 idx = near[r][c]
+                idx = idx[np.lexsort((terrain.boxes[idx, 1], terrain.boxes[idx, 0]))]  # slot order: x, then y
                 self.pos[r, c, :len(idx)] = terrain.boxes[idx, 0:3]
                 self.half[r, c, :len(idx)] = terrain.boxes[idx, 3:6]
                 self.rgba[r, c, :len(idx)] = [BOX_STYLE[str(kind)][0] for kind in terrain.box_kinds[idx]]
         self.backend = None
 
     def add_to_spec(self, spec: mujoco.MjSpec) -> None:
-        """The pool's `size` parked box bodies (the terrain's own boxes are not added)."""
+        """One static body at the origin holding the pool's `size` parked box geoms (the terrain's own boxes
+        are not added). The slots are compiled one metre apart along x, so that the BVH splits them by slot
+        index (see the module doc)."""
+        # an explicit inertial frame at the body origin: the BVH (bvh_aabb) is stored in the inertial
+        # frame, which a massless body would otherwise get at an arbitrary offset
+        body = spec.worldbody.add_body(name=POOL_BODY, pos=[0.0, 0.0, 0.0], ipos=[0.0, 0.0, 0.0],
+                                       mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
         for k in range(self.size):
-            # an explicit inertial frame at the body origin: the BVH (bvh_aabb) is stored in the inertial
-            # frame, which a massless body would otherwise get at an arbitrary offset
-            body = spec.worldbody.add_body(name=f"{POOL_BODY_PREFIX}_{k}", pos=[0.0, 0.0, PARK_Z], ipos=[0.0, 0.0, 0.0],
-                                           mass=1.0, inertia=[1.0, 1.0, 1.0], explicitinertial=True)
-            body.add_geom(name=f"{POOL_BODY_PREFIX}_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[_PARK_HALF] * 3,
-                          contype=1, conaffinity=2, friction=self.terrain.cfg.friction, group=0,
-                          rgba=BOX_STYLE["floor"][0])
+            body.add_geom(name=f"{POOL_BODY}_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[float(k), 0.0, PARK_Z],
+                          size=[_PARK_HALF] * 3, contype=1, conaffinity=2, friction=self.terrain.cfg.friction,
+                          group=0, rgba=BOX_STYLE["floor"][0])
 
     def bind(self, backend) -> None:
-        """Resolve the pool's body ids in the backend's model (the backend checks they are static boxes)."""
+        """Resolve the pool's geom ids in the backend's model (the backend checks they are static boxes)."""
         m = backend.model
-        self.body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{POOL_BODY_PREFIX}_{k}")
+        self.geom_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{POOL_BODY}_{k}")
                                   for k in range(self.size)])
-        if (self.body_ids < 0).any():
+        self.body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, POOL_BODY)
+        if (self.geom_ids < 0).any():
             raise ValueError("the model has no course-box pool: build the scene with this CourseTerrainPhysics")
         self.backend = backend
         self.tile = np.full((backend.num_envs, 2), -1)  # the tile each simulation's pool is on
@@ -118,7 +129,7 @@ class CourseTerrainPhysics:
         if not moved.any():
             return
         ids, rows, cols = ids[moved], rows[moved], cols[moved]
-        self.backend.place_static_boxes(ids, self.body_ids, self.pos[rows, cols], self.half[rows, cols],
+        self.backend.place_static_boxes(ids, self.geom_ids, self.pos[rows, cols], self.half[rows, cols],
                                         self.rgba[rows, cols])
         self.tile[ids, 0], self.tile[ids, 1] = rows, cols
 
