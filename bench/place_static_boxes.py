@@ -1,5 +1,5 @@
 """Cost of placing the per-course terrain pool (issue 10) on the CPU backend, per simulation: through
-`place_static_boxes` (no mj_setConst) against six `set_model_field` writes (issue 10's first version,
+`place_static_boxes` (no mj_setConst) against five `set_model_field` writes (issue 10's first version,
 two of which trigger MuJoCo's constants recomputation). Side by side in one run, alternating.
 
     python bench/place_static_boxes.py [--num-envs 64] [--repeats 20]
@@ -57,14 +57,14 @@ def main() -> None:
 
     print(f"{_cpu_model()}; G1 course pool of {phys.size} boxes, {args.num_envs} sims, {args.repeats} repeats")
     for nids in sorted({1, min(16, args.num_envs), args.num_envs}):
-        ids, t = np.arange(nids), {"set_model_field x6": 0.0, "place_static_boxes": 0.0}
+        ids, t = np.arange(nids), {"set_model_field x5": 0.0, "place_static_boxes": 0.0}
         for r in range(args.repeats):
-            for name, fn in (("set_model_field x6", fields), ("place_static_boxes", place)):
+            for name, fn in (("set_model_field x5", fields), ("place_static_boxes", place)):
                 t0 = time.perf_counter()
                 fn(ids, np.full(nids, r % 2), np.full(nids, r % 3))  # another tile every repeat
                 t[name] += time.perf_counter() - t0
         a, b = (t[n] / args.repeats / nids * 1e3 for n in t)
-        print(f"{nids:4d} sims per call: set_model_field x6 {a:.3f} ms/sim, place_static_boxes {b:.4f} ms/sim, "
+        print(f"{nids:4d} sims per call: set_model_field x5 {a:.3f} ms/sim, place_static_boxes {b:.4f} ms/sim, "
               f"ratio {a / b:.0f}x")
 
 

@@ -54,6 +54,7 @@ class MujocoBatchBackend(SimBackend):
         self._check_construction(model, num_envs, num_threads)
         self._model = model
         self._batch = mjbatch.Batch(model, int(num_envs), int(num_threads), persistent=True)
+        self._bvh_plans: dict[int, tuple] = {}  # body -> its BVH refit plan (place_static_boxes)
         b = self._batch
         self._states = {name: b.bind(name) for name in STATE_FIELDS}
         self._outputs: dict[str, np.ndarray] = {}
@@ -167,22 +168,33 @@ class MujocoBatchBackend(SimBackend):
         r = boxes.rows[:, None]
         for name, cols, values in boxes.fields:
             self._expand(name)[r, cols] = values
-        m = self._model
         gpos, gaabb, bvh = self._expand("geom_pos"), self._expand("geom_aabb"), self._expand("bvh_aabb")
         for body in boxes.body_ids:
-            adr, num = m.body_bvhadr[body], m.body_bvhnum[body]
-            nodes = np.arange(adr, adr + num)
-            leaf = m.bvh_nodeid[nodes] >= 0
-            g = m.bvh_nodeid[nodes[leaf]]  # geom ids
-            bvh[r, nodes[leaf]] = np.concatenate([gpos[r, g] + gaabb[r, g, :3], gaabb[r, g, 3:]], axis=2)
-            inner = nodes[~leaf]
-            for depth in sorted(set(m.bvh_depth[inner]), reverse=True):  # children before their parents
-                at = inner[m.bvh_depth[inner] == depth]
-                c = adr + m.bvh_child[at]  # (j, 2) children, relative to the body's first node
-                a, b = bvh[r, c[:, 0]], bvh[r, c[:, 1]]
+            leaves, geoms, levels = self._bvh_plan(int(body))
+            bvh[r, leaves] = np.concatenate([gpos[r, geoms] + gaabb[r, geoms, :3], gaabb[r, geoms, 3:]], axis=2)
+            for at, c0, c1 in levels:  # children before their parents
+                a, b = bvh[r, c0], bvh[r, c1]
                 lo = np.minimum(a[..., :3] - a[..., 3:], b[..., :3] - b[..., 3:])
                 hi = np.maximum(a[..., :3] + a[..., 3:], b[..., :3] + b[..., 3:])
                 bvh[r, at] = np.concatenate([(lo + hi) / 2, (hi - lo) / 2], axis=2)
+
+    def _bvh_plan(self, body: int):
+        """(leaf nodes, their geoms, [(inner nodes, left children, right children)] deepest level first)
+        of `body`'s BVH, in absolute node ids; the tree's shape is the compiled one, so it is cached."""
+        plans = self._bvh_plans
+        if body not in plans:
+            m = self._model
+            adr = m.body_bvhadr[body]
+            nodes = np.arange(adr, adr + m.body_bvhnum[body])
+            leaf = m.bvh_nodeid[nodes] >= 0
+            inner = nodes[~leaf]
+            levels = []
+            for depth in sorted(set(m.bvh_depth[inner].tolist()), reverse=True):
+                at = inner[m.bvh_depth[inner] == depth]
+                c = adr + m.bvh_child[at]  # children are numbered from the body's first node
+                levels.append((at, c[:, 0], c[:, 1]))
+            plans[body] = (nodes[leaf], m.bvh_nodeid[nodes[leaf]], levels)  # bvh_nodeid: the leaf's geom id
+        return plans[body]
 
     def model_field(self, name: str) -> np.ndarray:
         if name not in mjbatch.MODEL_FIELDS:
