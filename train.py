@@ -157,8 +157,8 @@ def main(argv: list[str] | None = None) -> Path:
         runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device,
                              verbose=args.verbose, full_log_every=args.full_log_every)
         if info.is_main:
-            print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on {runner.alg.update_threads} "
-                  f"torch thread(s), physics on {exp.env.sim.num_threads} thread(s)", flush=True)
+            print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on "
+                  f"{runner.alg.thread_chooser.describe()}, physics on {exp.env.sim.num_threads} thread(s)", flush=True)
         if resume is not None:
             from vbcom.checkpoint import has_optimizers
 

@@ -24,6 +24,7 @@ from robots.configclass import (
     parse_override,
     to_dict,
 )
+from vbcom.update_threads import check_update_threads
 
 CFG_DIR = Path(__file__).resolve().parents[1] / "cfg"
 POLICY_TYPES = ("vision", "blind", "noisy")
@@ -134,9 +135,11 @@ class TrainCfg:
     save_interval: int = 50
     # auto: bf16 where the hardware has native bf16, else float32 (vbcom/precision.py); measured in cfg/train/base.yaml
     precision: Literal["auto", "float32", "bf16"] = "auto"
-    # torch intra-op threads during the update (0: every core this process may use); collection keeps the
-    # env's setting (env.torch_threads), restored after each update. 1: never collapses on a busy machine
-    update_threads: int = 1
+    # torch intra-op threads during the update: auto (measure 1 thread against every core this process may
+    # use, keep the faster, re-measure every update_threads_probe_every updates; vbcom/update_threads.py),
+    # 0 (every core) or a count. Collection keeps the env's setting (env.torch_threads), restored after each update.
+    update_threads: int | str = "auto"
+    update_threads_probe_every: int = 50
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
@@ -147,8 +150,10 @@ class TrainCfg:
         for name in ("num_steps_per_env", "save_interval", "max_iterations"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.update_threads < 0:
-            raise ValueError(f"update_threads must be >= 0 (0 = every core of the process), got {self.update_threads}")
+        check_update_threads(self.update_threads)
+        if self.update_threads_probe_every < 1:
+            raise ValueError(f"update_threads_probe_every must be >= 1 (updates between probes of auto), got "
+                             f"{self.update_threads_probe_every}")
 
 
 @dataclass

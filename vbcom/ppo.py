@@ -23,17 +23,15 @@ With mirror symmetry on (train.symmetry, vbcom/symmetry.py), rsl-rl's extension 
 (whose observations then hold the stored `velocity_estimate`, mirrored as a linear velocity, instead of the
 history) and, with `augment_estimators`, the estimator minibatches get their mirror images too.
 
-The update (estimators and PPO) runs with `update_threads` torch threads; collection keeps the env's
-setting (EnvCfg.torch_threads, 1), restored after every update. Adam and AdamW run torch's fused kernel
+The update (estimators and PPO) runs with `update_threads` torch threads (a count, or `auto`: measured
+and re-measured by vbcom.update_threads); collection keeps the env's setting (EnvCfg.torch_threads, 1),
+restored after every update. Adam and AdamW run torch's fused kernel
 (one pass over all parameters instead of a Python loop of ~10 ops per tensor: 3.4 ms against 10.6 ms per
 step for these networks on 1 thread, measured on a 2-core Xeon) where the parameters are float32 on CPU
 or CUDA; it computes the same update, rounded differently in the last bit (tests/test_optimizer.py).
 Minibatch rows are gathered with index_select (a row copy, ~2x faster than advanced indexing on CPU).
 """
 from __future__ import annotations
-
-import os
-from contextlib import contextmanager
 
 import torch
 import torch.nn as nn
@@ -46,19 +44,9 @@ from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
 from vbcom.networks import HISTORY, VELOCITY_ESTIMATE, ObsDims, ReturnEstimator, VBComActor, build_networks
 from vbcom.return_targets import compute_return_targets
 from vbcom.return_window import ReturnWindow
+from vbcom.update_threads import UpdateThreadChooser, resolve_update_threads, torch_threads  # noqa: F401
 
 VELOCITY_TARGET_KEY = "next_base_lin_vel"
-
-
-def resolve_update_threads(requested: int) -> int:
-    """Threads for the update: `requested`, or for 0 this process's cores shared among the processes of
-    this machine (torchrun's LOCAL_WORLD_SIZE), at least 1."""
-    if requested < 0:
-        raise ValueError(f"update_threads must be >= 0 (0 = every core of the process), got {requested}")
-    if requested > 0:
-        return requested
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, cores // max(1, int(os.environ.get("LOCAL_WORLD_SIZE", "1"))))
 
 
 def make_optimizer(name: str, params, lr: float) -> torch.optim.Optimizer:
@@ -69,19 +57,6 @@ def make_optimizer(name: str, params, lr: float) -> torch.optim.Optimizer:
     fused = (cls in (torch.optim.Adam, torch.optim.AdamW) and len(params) > 0
              and all(p.dtype == torch.float32 and p.device.type in ("cpu", "cuda") for p in params))
     return cls(params, lr=lr, fused=True) if fused else cls(params, lr=lr)
-
-
-@contextmanager
-def torch_threads(count: int):
-    """Run a block with `count` torch intra-op threads, then restore the previous setting (also on error)."""
-    previous = torch.get_num_threads()
-    if count != previous:
-        torch.set_num_threads(count)
-    try:
-        yield
-    finally:
-        if torch.get_num_threads() != previous:
-            torch.set_num_threads(previous)
 
 
 class VBComPPO(PPO):
@@ -104,7 +79,8 @@ class VBComPPO(PPO):
         return_learning_rate: float = 1e-3,
         estimator_max_grad_norm: float = 1.0,
         estimator_epochs: int = 2,
-        update_threads: int = 0,
+        update_threads: int | str = 0,
+        update_threads_probe_every: int = 50,
         augment_estimators: bool = True,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,
@@ -123,7 +99,7 @@ class VBComPPO(PPO):
         self.beyond_rollout = beyond_rollout
         self.estimator_max_grad_norm = estimator_max_grad_norm
         self.estimator_epochs = estimator_epochs
-        self.update_threads = resolve_update_threads(update_threads)
+        self.thread_chooser = UpdateThreadChooser(update_threads, probe_every=update_threads_probe_every)
         # mirrored estimator minibatches (vbcom.symmetry) when PPO's minibatches are augmented too
         sym = self.symmetry
         self.estimator_mirror = (sym.data_augmentation_func if sym is not None and sym.use_data_augmentation
@@ -190,9 +166,11 @@ class VBComPPO(PPO):
     # --- update ---------------------------------------------------------------------------------
     def update(self) -> dict[str, float]:
         """Estimator epochs on the stored rollout, then rsl-rl's PPO update (which clears the storage),
-        on `update_threads` torch threads; the actor gets the rollout's velocity estimates."""
+        on the update's torch threads (vbcom.update_threads); the actor gets the rollout's velocity estimates."""
         observations = self.storage.observations
-        with torch_threads(self.update_threads):
+        # the probes compare updates of equal work: the return estimator's rows (0 in a carry run's first iterations)
+        work = self.return_window.ready if self.return_window is not None else None
+        with self.thread_chooser.update(work):
             estimator_losses = self.update_estimators()
             # PPO's minibatches gather every stored group: give them the 3-wide estimate, not the history
             history = observations[HISTORY]
@@ -205,6 +183,11 @@ class VBComPPO(PPO):
                 observations[HISTORY] = history
         loss_dict.update(estimator_losses)
         return loss_dict
+
+    @property
+    def update_threads(self) -> int:
+        """The torch threads the updates run on between probes (train.update_threads, or auto's choice)."""
+        return self.thread_chooser.threads
 
     def return_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(history (M, D), target (M,)) the return estimator learns from in this update: the steps whose

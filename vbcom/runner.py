@@ -9,7 +9,8 @@ Differences from rsl-rl's OnPolicyRunner:
 - multi-process training on CPU (gloo) as well as CUDA (nccl).
 Logged to TensorBoard by rsl-rl's Logger: Train/mean_reward, Train/mean_episode_length, the env's
 extras["log"] entries (Parkour/terrain_level, Parkour/goals_reached, Parkour/collision_ratio, ...), Loss/velocity_estimator,
-Loss/return_estimator, the PPO losses and Perf/collection_time, Perf/learning_time.
+Loss/return_estimator, the PPO losses and Perf/collection_time, Perf/learning_time, Perf/update_threads
+(and auto's probe times, Perf/update_time_<n>_threads; vbcom.update_threads).
 """
 from __future__ import annotations
 
@@ -47,6 +48,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
         estimator_max_grad_norm=est.max_grad_norm,
         estimator_epochs=est.num_learning_epochs,
         update_threads=train.update_threads,
+        update_threads_probe_every=train.update_threads_probe_every,
     )
     return {
         "num_steps_per_env": train.num_steps_per_env,
@@ -93,6 +95,7 @@ class VBComRunner(OnPolicyRunner):
             self._full_log(it=it, start_it=start_it, total_it=total_it, **kw)
         if lg.writer is None:  # not the main process: rsl-rl prints nothing either
             return
+        self._log_update_threads(it)
         if done % self.train_cfg.save_interval == 0 and self._saved_at != done:
             self._saved_at = done
             path = Path(lg.log_dir) / f"model_{done}.pt"
@@ -111,6 +114,20 @@ class VBComRunner(OnPolicyRunner):
             fields.append(f"goals {100 * statistics.mean(goals):.0f} %")
         fields += [f"{kw['collect_time'] + kw['learn_time']:.1f} s/it", f"ETA {datetime.timedelta(seconds=int(eta))}"]
         print("  ".join(fields), flush=True)
+
+    def _log_update_threads(self, it: int) -> None:
+        """Perf/update_threads every iteration, each probe's seconds per update (Perf/update_time_<n>_threads),
+        and a console line when auto's choice is made or changes."""
+        chooser = self.alg.thread_chooser
+        if chooser.ran_on is not None:
+            self.logger.writer.add_scalar("Perf/update_threads", chooser.ran_on, it)
+        probe = chooser.take_probe()
+        if probe is None:
+            return
+        for threads, seconds in probe.times.items():
+            self.logger.writer.add_scalar(f"Perf/update_time_{threads}_threads", seconds, it)
+        if probe.changed:
+            print(f"it {it + 1}: {probe.describe()}", flush=True)
 
     def _configure_multi_gpu(self) -> None:
         """Replace rsl-rl's CUDA-only set-up: gloo on CPU, nccl on CUDA, one env batch per process."""
