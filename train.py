@@ -135,6 +135,9 @@ def main(argv: list[str] | None = None) -> Path:
     args = parse_args(argv)
     resolved, exp, run_dir, resume = validate(args)
 
+    from vbcom.update_threads import prefer_passive_openmp
+
+    openmp = prefer_passive_openmp()  # before torch loads OpenMP (vbcom/update_threads.py)
     import torch
 
     from envs.parkour_env import ParkourEnv
@@ -158,7 +161,8 @@ def main(argv: list[str] | None = None) -> Path:
                              verbose=args.verbose, full_log_every=args.full_log_every)
         if info.is_main:
             print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on "
-                  f"{runner.alg.thread_chooser.describe()}, physics on {exp.env.sim.num_threads} thread(s)", flush=True)
+                  f"{runner.alg.thread_chooser.describe()} ({openmp}), physics on {exp.env.sim.num_threads} thread(s)",
+                  flush=True)
         if resume is not None:
             from vbcom.checkpoint import has_optimizers
 

@@ -2,11 +2,13 @@
 
   python bench/train_throughput.py [--robot g1] [--policy vision] [--terrain parkour] [--num-envs 1024]
       [--steps 24] [--threads 2] [--iterations 3] [--warmup 1]
-      [--configs default before before-f32-1t before-bf16-1t] [--set train.estimators.num_learning_epochs=2 ...]
+      [--configs default 1t 2t before before-f32-1t before-bf16-1t] [--set train.estimators.num_learning_epochs=2 ...]
 
 One env and one runner per configuration (CONFIGS: today's defaults, the defaults before issue 10 --
 whole terrain colliding in every simulation, bf16, update on every core -- and its explicit 1-thread
-variants), the same calls as OnPolicyRunner.learn (act / env.step / process_env_step for `--steps` steps,
+variants; 1t and 2t: today's defaults with a fixed update thread count, against `auto` in default,
+which spends its first updates probing: a warm-up on 1 thread, one on 1 and one on every core, then the
+faster, so give it --warmup 3 to time its choice), the same calls as OnPolicyRunner.learn (act / env.step / process_env_step for `--steps` steps,
 compute_returns, update), timed separately: collection, learning (and the estimators' share of it),
 total; the configurations take turns within every iteration, so a busy machine slows all of them alike.
 Collection runs on the env's torch threads (env.torch_threads, 1), the update on train.update_threads.
@@ -21,10 +23,13 @@ import sys
 import time
 from pathlib import Path
 
-import torch
-
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
+
+from vbcom.update_threads import prefer_passive_openmp  # noqa: E402
+
+OPENMP = prefer_passive_openmp("bench/train_throughput.py")  # as train.py does, before torch loads OpenMP
+import torch  # noqa: E402
 
 from vbcom.config import compose, experiment_from_dict  # noqa: E402
 from vbcom.runner import VBComRunner  # noqa: E402
@@ -32,7 +37,9 @@ from vbcom.runner import VBComRunner  # noqa: E402
 
 # --configs: named settings measured side by side (each its own env: the terrain collision differs)
 CONFIGS = {
-    "default": [],  # today's defaults: per-course terrain collision, precision auto, 1 update thread
+    "default": [],  # today's defaults: per-course terrain collision, precision auto, update threads auto
+    "1t": ["train.update_threads=1"],  # today's defaults with a fixed update thread count
+    "2t": ["train.update_threads=2"],
     "before": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=0"],  # defaults before issue 10
     "before-f32-1t": ["env.terrain.collision=global", "train.precision=float32", "train.update_threads=1"],
     "before-bf16-1t": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=1"],
@@ -128,14 +135,16 @@ def main(argv=None) -> None:
                 collect.append(c)
                 learn.append(l)
     for config, (env, runner, est, _, collect, learn) in runners.items():
+        chooser = runner.alg.thread_chooser
+        threads = f"auto:{chooser.threads}" if chooser.auto else str(chooser.threads)
         results[config] = (statistics.median(collect), statistics.median(learn), statistics.median(est[args.warmup:]),
-                           runner.precision[0], runner.alg.update_threads, env.cfg.terrain.collision)
+                           runner.precision[0], threads, env.cfg.terrain.collision)
         envs[config] = env_only(env, args.steps)
 
     samples = args.num_envs * args.steps
     print(f"{_cpu_model()}; {args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = "
           f"{samples} samples/iteration, {args.threads} physics threads, median of {args.iterations}, configurations "
-          f"interleaved" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
+          f"interleaved, {OPENMP}" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"{'config':>15} {'collision':>9} {'precision':>9} {'upd thr':>7} {'env-only/s':>10} {'collect s':>9} "
           f"{'learn s':>8} {'(estim.)':>8} {'samples/s':>9} {'vs env':>6} {'vs before':>9}")
     base = results.get("before")

@@ -42,7 +42,10 @@ class SimCfg:
 
     dt: float = 0.005  # physics timestep (s)
     decimation: int = 4  # physics substeps per policy step (policy at 1 / (dt * decimation) = 50 Hz)
-    num_threads: int = 2  # threads of the batch (use the machine's physical cores)
+    # threads of the batch (use the machine's physical cores). Unlike torch's OpenMP update threads they
+    # did not collapse on busy cores: 1 -> 2 threads scaled the env step x0.79 and x1.27 on 2 cores shared with two training runs
+    # (bench/env_throughput.py --robot g1 --num-envs 256 --threads 2), x1.79 on idle ones; so no auto here.
+    num_threads: int = 2
     backend: str = "mujoco_batch"  # envs.backend.BACKENDS key: mujoco_batch (CPU) or mjwarp (MuJoCo Warp, the env's device; needs .[gpu])
     integrator: Literal["Euler", "RK4", "implicit", "implicitfast"] = "implicitfast"  # stable with PD damping, cheap
     solver: Literal["PGS", "CG", "Newton"] = "Newton"  # few iterations to converge for contact-rich legs

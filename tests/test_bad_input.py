@@ -97,6 +97,9 @@ class _Boom:
     (["--set", "env.perception.train_gaussian_level=3"], ["noise level 3", "outside [0, 1]"]),
     (["--set", "train.precision=[fp8"], ["--set", "train.precision=[fp8", "not valid YAML", "line 1, column"]),
     (["--set", "train.save_interval=0"], ["save_interval must be >= 1, got 0"]),
+    (["--set", "train.update_threads=fast"], ["train.update_threads: got 'fast'", "'auto'", ">= 1"]),
+    (["--set", "train.update_threads=-1"], ["train.update_threads: got -1", "'auto'"]),
+    (["--set", "train.update_threads_probe_every=0"], ["update_threads_probe_every must be >= 1, got 0"]),
     (["--set", "train.algorithm.learning_rate=fast"], ["learning_rate: expected a number, got 'fast'"]),
     (["--set", "nonsense"], ["override 'nonsense' must look like key.path=value"]),
 ])

@@ -264,5 +264,5 @@ def test_update_threads_zero_means_the_process_cores_shared_among_local_processe
     assert resolve_update_threads(5) == 5
     with pytest.raises(ValueError, match="update_threads"):
         resolve_update_threads(-1)
-    with pytest.raises(ValueError, match="update_threads must be >= 0"):
+    with pytest.raises(ValueError, match="train.update_threads: got -2"):
         TrainCfg(update_threads=-2)

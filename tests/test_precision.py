@@ -26,6 +26,6 @@ def test_cpu_flags_reads_the_flags_line(tmp_path):
     assert cpu_flags(tmp_path / "missing") == set()
 
 
-def test_defaults_are_auto_precision_and_one_update_thread():
+def test_defaults_are_auto_precision_and_auto_update_threads():
     cfg = TrainCfg()
-    assert cfg.precision == "auto" and cfg.update_threads == 1
+    assert cfg.precision == "auto" and cfg.update_threads == "auto"

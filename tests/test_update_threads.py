@@ -157,3 +157,62 @@ def test_ppo_update_runs_on_the_probed_counts_and_collection_keeps_one(monkeypat
         assert torch.get_num_threads() == 1
     assert during == [1, 1, 2]
     assert alg.thread_chooser.take_probe() is not None
+
+
+def test_training_run_with_auto_names_probes_and_logs_the_choice(tmp_path, capsys, monkeypatch):
+    """train.py with the default `auto` on 2 cores: the header says it probes, the third iteration's update
+    completes the round (one console line), TensorBoard holds the thread count and both probe times."""
+    import sys
+    from pathlib import Path
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    repo = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(repo))
+    import train
+    from test_training import TINY
+
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
+    run_dir = tmp_path / "run"
+    sets = [a for o in TINY for a in ("--set", o)]
+    train.main(["--robot", "h1", "--policy", "blind", "--terrain", "flat", "--num-envs", "8",
+                "--max-iterations", "3", "--run-dir", str(run_dir), *sets])
+    printed = capsys.readouterr().out.splitlines()
+    header = [line for line in printed if line.startswith("precision: ")]
+    assert len(header) == 1 and "update on auto: probing 1 vs 2 torch threads, then every 50 updates" in header[0]
+    notes = [line for line in printed if "update threads:" in line]
+    assert len(notes) == 1 and notes[0].startswith("it 3: update threads: ")
+    assert "(auto; measured 1 thread " in notes[0] and ", 2 threads " in notes[0]
+    events = EventAccumulator(str(run_dir))
+    events.Reload()
+    threads = [e.value for e in events.Scalars("Perf/update_threads")]
+    assert threads == [1, 1, 2]  # warm-up, probe 1, probe 2
+    assert [e.step for e in events.Scalars("Perf/update_time_1_threads")] == [2]
+    assert [e.step for e in events.Scalars("Perf/update_time_2_threads")] == [2]
+
+
+@pytest.mark.parametrize("preset, loaded, expected", [
+    (None, False, "PASSIVE"),       # train.py's default, set before torch loads OpenMP
+    ("ACTIVE", False, "ACTIVE"),    # the user's setting is kept
+    (None, True, None),             # torch already loaded: too late, nothing is set
+])
+def test_passive_openmp_is_set_only_before_torch_and_never_over_the_user(preset, loaded, expected):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import os, sys\n" + ("import torch\n" if loaded else "")
+            + "from vbcom.update_threads import prefer_passive_openmp\n"
+              "note = prefer_passive_openmp()\n"
+              "print(os.environ.get('OMP_WAIT_POLICY'), '|', note, '|', 'torch' in sys.modules)\n")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"} | ({"OMP_WAIT_POLICY": preset} if preset else {})
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).resolve().parents[1])
+    value, note, torch_loaded = (part.strip() for part in out.stdout.strip().split("|"))
+    assert value == str(expected)
+    assert torch_loaded == str(loaded)  # the helper itself never loads torch
+    assert note == {"PASSIVE": "OMP_WAIT_POLICY=PASSIVE (set by train.py)",
+                    "ACTIVE": "OMP_WAIT_POLICY=ACTIVE (from the environment)",
+                    None: "OMP_WAIT_POLICY unset (torch was loaded before it could be set)"}[expected]

@@ -11,6 +11,13 @@ the same work (`work`: the return estimator's rows, which are 0 in a run's first
 whose work changed starts again. Within `margin` of each other, the fewer threads win (they degrade more
 gracefully when the load changes). Under torchrun each process chooses for itself; their updates are
 synchronised by the gradient all-reduce, so all of them measure about the same times.
+
+OpenMP's wait policy decides how bad the slower count is: by default GNU OpenMP's idle threads spin
+before they sleep, so on busy cores a spinning thread takes the core its partner needs and 2 threads
+took 5.5x as long as 1 (11.8 s vs 2.2 s per update, g1 vision, 256 envs, bench/update_threads.py);
+with OMP_WAIT_POLICY=PASSIVE they sleep at once and 2 threads took 1.07-1.09x as long as 1. The
+variable is read when torch loads OpenMP, so the entry points (train.py, the benches) call
+`prefer_passive_openmp()` before they import torch; a value the user set is kept.
 """
 from __future__ import annotations
 
@@ -27,6 +34,19 @@ def available_cores() -> int:
     """This process's cores (its CPU affinity) shared among torchrun's processes of this machine, >= 1."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, cores // max(1, int(os.environ.get("LOCAL_WORLD_SIZE", "1"))))
+
+
+def prefer_passive_openmp(who: str = "train.py") -> str:
+    """Set OMP_WAIT_POLICY=PASSIVE unless the user set it or torch is already loaded (too late then);
+    says which, for the training header."""
+    import sys
+
+    if "OMP_WAIT_POLICY" in os.environ:
+        return f"OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']} (from the environment)"
+    if "torch" in sys.modules:
+        return "OMP_WAIT_POLICY unset (torch was loaded before it could be set)"
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    return f"OMP_WAIT_POLICY=PASSIVE (set by {who})"
 
 
 def check_update_threads(value) -> None:

@@ -20,15 +20,23 @@ save_interval: 50
 # is 2.5x faster (bench/train_throughput.py, g1 vision, 1024 envs x 24 steps, 1 update thread, 2 shared
 # cores: 9.4 s float32 vs 3.8 s bf16).
 precision: auto
-# torch intra-op threads of the PPO update (estimators + PPO); 0: every core this process may use,
-# shared among torchrun's processes on one machine. The env sets torch to env.torch_threads (1) so that
-# torch does not fight MuJoCo's physics threads during collection; the runner raises it for the update
-# and restores it after (twice an iteration; a change cost well under 1 ms here). Only count cores that
-# are free: on 2 cores shared with another busy process, 2 update threads took 35-38 s per update
-# against 3.8-9.4 s on 1 thread (the threads wait at every op for the descheduled one), so on a shared
-# machine set it to 1. The default is 1: it never collapses when the machine is busy, and the update's
-# matrices (a few hundred wide) gain little from a second thread even on an idle one.
-update_threads: 1
+# torch intra-op threads of the PPO update (estimators + PPO): auto | 0 | a count. The env sets torch to
+# env.torch_threads (1) so that torch does not fight MuJoCo's physics threads during collection; the
+# runner raises it for the update and restores it after (a change cost well under 1 ms here). No fixed
+# count fits every machine: on 2 cores shared with another busy process 2 update threads took 35-38 s per
+# update against 3.8-9.4 s on 1 thread (OpenMP's threads wait at every op for the descheduled one), while
+# on an idle 2-core machine 2 threads were 1.5x faster (2.41 s vs 3.61 s; bench/train_throughput.py,
+# g1 vision, 1024 envs, bf16 on AMX). Most of the collapse is OpenMP's spinning wait: with
+# OMP_WAIT_POLICY=PASSIVE, which train.py sets before torch loads unless the environment sets it, 2 busy
+# threads cost 1.07-1.09x one (one inter-op thread did not help; README, "Threads"). auto (vbcom/update_threads.py): after a warm-up update,
+# one update on 1 thread and one on every core this process may use (os.sched_getaffinity, shared among
+# torchrun's processes), keep the faster (within 5 %: 1 thread), and probe again every
+# update_threads_probe_every updates, so a machine that becomes busy or idle is followed; a probe on the
+# slower count costs one slower update. The choice and the probe times go to TensorBoard
+# (Perf/update_threads, Perf/update_time_<n>_threads) and a console line when it changes. 0: every core
+# of the process; n: exactly n threads.
+update_threads: auto
+update_threads_probe_every: 50
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
 # TensorBoard event files in the run folder.
