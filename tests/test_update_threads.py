@@ -182,8 +182,9 @@ def test_training_run_with_auto_names_probes_and_logs_the_choice(tmp_path, capsy
     header = [line for line in printed if line.startswith("precision: ")]
     assert len(header) == 1 and "update on auto: probing 1 vs 2 torch threads, then every 50 updates" in header[0]
     notes = [line for line in printed if "update threads:" in line]
-    assert len(notes) == 1 and notes[0].startswith("it 3: update threads: ")
+    assert len(notes) == 1 and notes[0].startswith("update threads: ")
     assert "(auto; measured 1 thread " in notes[0] and ", 2 threads " in notes[0]
+    assert notes[0].endswith(" after iteration 3")
     events = EventAccumulator(str(run_dir))
     events.Reload()
     threads = [e.value for e in events.Scalars("Perf/update_threads")]

@@ -152,8 +152,8 @@ class TrainCfg:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         check_update_threads(self.update_threads)
         if self.update_threads_probe_every < 1:
-            raise ValueError(f"update_threads_probe_every must be >= 1 (updates between probes of auto), got "
-                             f"{self.update_threads_probe_every}")
+            raise ValueError(f"update_threads_probe_every must be >= 1, got {self.update_threads_probe_every} "
+                             "(updates on auto's choice between two probes)")
 
 
 @dataclass

@@ -127,7 +127,7 @@ class VBComRunner(OnPolicyRunner):
         for threads, seconds in probe.times.items():
             self.logger.writer.add_scalar(f"Perf/update_time_{threads}_threads", seconds, it)
         if probe.changed:
-            print(f"it {it + 1}: {probe.describe()}", flush=True)
+            print(f"{probe.describe()} after iteration {it + 1}", flush=True)
 
     def _configure_multi_gpu(self) -> None:
         """Replace rsl-rl's CUDA-only set-up: gloo on CPU, nccl on CUDA, one env batch per process."""
