@@ -156,6 +156,11 @@ class VBComRunner(OnPolicyRunner):
             super().learn(num_learning_iterations, init_at_random_ep_len)
         finally:
             self._in_learn = False
+            # TensorBoard's writer flushes every 2 minutes: the last iterations' scalars (and those our
+            # hooks add after rsl-rl's log) must be on disk when learn() returns, whatever its length
+            writer = getattr(self.logger, "writer", None)
+            if writer is not None and hasattr(writer, "flush"):
+                writer.flush()
         self.current_learning_iteration += 1  # now the index of the next iteration to run
 
     def save(self, path: str | Path, infos: dict | None = None) -> None:
