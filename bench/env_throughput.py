@@ -37,6 +37,7 @@ from mujoco import batch as mjbatch
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
+from vbcom.precision import cpu_model  # noqa: E402
 REFERENCE_H1 = REPO_ROOT.parent / "shared" / "reference" / "unitree" / "h1" / "scene.xml"
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
@@ -341,15 +342,6 @@ def compare_backends(model: mujoco.MjModel, state: np.ndarray, threads: int, cal
     return {name: n * calls / statistics.median(t) for name, t in times.items()}
 
 
-def _cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").is_file() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    import platform
-
-    return platform.processor() or "unknown CPU"
-
-
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robot", default="g1")
@@ -372,7 +364,7 @@ def main(argv=None) -> None:
     if args.num_envs < 1 or args.threads < 1 or args.steps < 1 or args.repeats < 1:
         p.error("--num-envs, --threads, --steps and --repeats must be >= 1")
     if args.terrain_compare:
-        print(f"{_cpu_model()}; robot {args.robot}, {args.num_envs} sims, {args.threads} physics threads, "
+        print(f"{cpu_model()}; robot {args.robot}, {args.num_envs} sims, {args.threads} physics threads, "
               f"{args.steps} steps x {args.repeats} repeats, interleaved (medians)")
         res = terrain_compare(args.robot, args.num_envs, args.threads, args.steps, args.repeats)
         flat_phys, flat_env, _ = res["single flat floor"]

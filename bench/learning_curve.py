@@ -30,21 +30,12 @@ sys.path.insert(0, str(REPO_ROOT))
 
 from vbcom.config import compose, experiment_from_dict  # noqa: E402
 from vbcom.runner import VBComRunner  # noqa: E402
+from vbcom.precision import cpu_model  # noqa: E402
 
 COLUMNS = ["iteration", "minutes", "samples", "episodes", "episode_length_s", "goals_reached_pct",
            "success_pct", "terrain_level", "reward_clipped_pct", "action_std"]
 PLOTTED = {"episode_length_s": "mean episode length (s)", "goals_reached_pct": "goals reached (%)",
            "terrain_level": "terrain level (row)", "success_pct": "success rate (%)"}
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 class EpisodeTap:

@@ -21,13 +21,7 @@ from envs.scene import build_scene  # noqa: E402
 from envs.sim_config import SimCfg  # noqa: E402
 from envs.terrain import Terrain, TerrainCfg  # noqa: E402
 from envs.terrain.course_boxes import terrain_physics  # noqa: E402
-
-
-def _cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown CPU"
+from vbcom.precision import cpu_model  # noqa: E402
 
 
 def main() -> None:
@@ -55,7 +49,7 @@ def main() -> None:
     def place(ids, rows, cols):
         be.place_static_boxes(ids, g, phys.pos[rows, cols], phys.half[rows, cols], phys.rgba[rows, cols])
 
-    print(f"{_cpu_model()}; G1 course pool of {phys.size} boxes, {args.num_envs} sims, {args.repeats} repeats")
+    print(f"{cpu_model()}; G1 course pool of {phys.size} boxes, {args.num_envs} sims, {args.repeats} repeats")
     for nids in sorted({1, min(16, args.num_envs), args.num_envs}):
         ids, t = np.arange(nids), {"set_model_field x5": 0.0, "place_static_boxes": 0.0}
         for r in range(args.repeats):

@@ -33,6 +33,7 @@ import torch  # noqa: E402
 
 from vbcom.config import compose, experiment_from_dict  # noqa: E402
 from vbcom.runner import VBComRunner  # noqa: E402
+from vbcom.precision import cpu_model  # noqa: E402
 
 
 # --configs: named settings measured side by side (each its own env: the terrain collision differs)
@@ -96,16 +97,6 @@ def env_only(env, steps: int) -> float:
     return env.num_envs * steps / (time.perf_counter() - t0)
 
 
-def _cpu_model() -> str:
-    import platform
-
-    info = Path("/proc/cpuinfo")
-    for line in info.read_text().splitlines() if info.is_file() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or "unknown CPU"
-
-
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robot", default="g1")
@@ -142,7 +133,7 @@ def main(argv=None) -> None:
         envs[config] = env_only(env, args.steps)
 
     samples = args.num_envs * args.steps
-    print(f"{_cpu_model()}; {args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = "
+    print(f"{cpu_model()}; {args.robot} {args.policy} on {args.terrain}: {args.num_envs} envs x {args.steps} steps = "
           f"{samples} samples/iteration, {args.threads} physics threads, median of {args.iterations}, configurations "
           f"interleaved, {OPENMP}" + (f", --set {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"{'config':>15} {'collision':>9} {'precision':>9} {'upd thr':>7} {'env-only/s':>10} {'collect s':>9} "

@@ -86,10 +86,10 @@ def main(argv=None) -> None:
         print(json.dumps(measure(args)))
         return
     sys.path.insert(0, str(REPO_ROOT / "bench"))
-    from train_throughput import _cpu_model
+    from vbcom.precision import cpu_model
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"{_cpu_model()}, {len(os.sched_getaffinity(0))} cores, load average {load:.2f} at start; {args.robot} "
+    print(f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores, load average {load:.2f} at start; {args.robot} "
           f"{args.policy} on {args.terrain}, {args.num_envs} envs; median of {args.repeats} updates per count, "
           "counts interleaved, one process per variant")
     child = [sys.executable, __file__, "--child", "--robot", args.robot, "--policy", args.policy, "--terrain",

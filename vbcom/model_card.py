@@ -13,11 +13,11 @@ others' sections.
 from __future__ import annotations
 
 import json
-import platform
 import shlex
 import time
 from pathlib import Path
 
+from vbcom.precision import cpu_model
 from vbcom.shipping import ROLES, shipped_checkpoints
 
 FINAL_WINDOW = 50  # iterations: the "final" value of a curve is its mean over the last ones logged
@@ -30,20 +30,11 @@ CURVES = (("reward", "mean reward"), ("goals", "goals reached (%)"), ("terrain_l
 RUN_OPTIONS = (("num_envs", "--num-envs"), ("seed", "--seed"), ("device", "--device"))
 
 
-def cpu_model() -> str:
-    """The CPU model and logical core count of this machine (Linux /proc/cpuinfo, else platform)."""
+def machine_description() -> str:
+    """The CPU model and logical core count of this machine, for the model card."""
     import os
 
-    name = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{name or platform.processor() or platform.machine()}, {os.cpu_count()} logical cores"
-
+    return f"{cpu_model()}, {os.cpu_count()} logical cores"
 
 def read_scalars(run_dirs: list[str | Path], until: int) -> dict[str, dict[int, float]]:
     """name (TAGS key) -> {iteration index: value} from the event files of `run_dirs`, indices < `until`."""
@@ -131,7 +122,7 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "robot": ckpt["meta"]["robot"], "policy_type": ckpt["meta"]["policy_type"], "source": str(source),
         "iterations": iterations, "samples": samples, "logged_iterations": len(logged),
         "wall_clock_hours": sum(seconds) / 3600 if logged else None,
-        "machine": machine or cpu_model(), "device": config["run"]["device"],
+        "machine": machine or machine_description(), "device": config["run"]["device"],
         "num_envs": config["run"]["num_envs"], "terrain": config["run"]["terrain"], "terrain_rows": rows,
         "terrain_level_final": level, "terrain_level_max": max(scalars["terrain_level"].values(), default=None),
         "tl_final": level / (rows - 1) if level is not None and rows > 1 else None,
@@ -239,4 +230,4 @@ def write_readme(root: str | Path) -> Path:
     return path
 
 
-__all__ = ["ROLES", "card_facts", "plot_curve", "write_readme", "set_overrides", "train_commands", "cpu_model"]
+__all__ = ["ROLES", "card_facts", "plot_curve", "write_readme", "set_overrides", "train_commands", "machine_description"]

@@ -14,15 +14,29 @@ NATIVE_BF16_FLAGS = ("amx_bf16", "avx512_bf16")
 PRECISIONS = ("auto", "float32", "bf16")
 
 
+def _cpuinfo_field(key: str, cpuinfo: str | Path) -> str | None:
+    """The value of `key` in the first processor entry of /proc/cpuinfo (None where absent)."""
+    path = Path(cpuinfo)
+    try:
+        lines = path.read_text().splitlines() if path.is_file() else []
+    except OSError:
+        return None
+    for line in lines:
+        if line.startswith(key):
+            return line.split(":", 1)[1].strip()
+    return None
+
+
 def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> set[str]:
     """The CPU feature flags of the first processor entry (empty where the file does not exist)."""
-    path = Path(cpuinfo)
-    if not path.is_file():
-        return set()
-    for line in path.read_text().splitlines():
-        if line.startswith("flags"):
-            return set(line.split(":", 1)[1].split())
-    return set()
+    return set((_cpuinfo_field("flags", cpuinfo) or "").split())
+
+
+def cpu_model(cpuinfo: str | Path = "/proc/cpuinfo") -> str:
+    """The CPU's model name, for benchmark headers and model cards (platform's guess off Linux)."""
+    import platform
+
+    return _cpuinfo_field("model name", cpuinfo) or platform.processor() or platform.machine() or "unknown CPU"
 
 
 def resolve_precision(requested: str, device: str | torch.device, flags: set[str] | None = None) -> tuple[str, str]:
