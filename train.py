@@ -1,7 +1,7 @@
 """Train one VB-Com policy (vision, blind or noisy perceptive) with its velocity and return estimators.
 
     python train.py --robot g1 --policy vision [--terrain parkour] [--num-envs 4096] [--max-iterations 3000]
-                    [--device cpu|cuda] [--seed 1] [--run-dir runs/g1_vision] [--resume CKPT]
+                    [--device cpu|cuda] [--seed 1] [--run-dir runs/g1_vision] [--resume CKPT | --init-from CKPT]
                     [--set train.estimators.switch_period=5 --set env.terrain.num_rows=4 ...]
 
 The configuration is composed from cfg/ (env/base + terrain/<t> + robot/<r> + train/base + policy/<p>),
@@ -11,7 +11,10 @@ checkpoint. The console shows a short header and one compact line per iteration 
 --full-log-every iterations, or always with --verbose). Every input is checked before any work: a bad
 one ends with one line `train.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1 for the
 traceback). `--max-iterations` counts iterations of this call (a resumed run continues its iteration
-count from the checkpoint). Multi-process: `torchrun --nproc_per_node K train.py ...`
+count from the checkpoint). `--init-from` starts a new run (iteration 0, fresh optimisers) from another
+run's weights, of the same policy type or of one with the same observations: the Noisy Perceptive
+baseline fine-tuned from the vision policy (`--policy noisy --init-from runs/g1_vision/model_N.pt`)
+learns the noise curriculum without first relearning to walk. Multi-process: `torchrun --nproc_per_node K train.py ...`
 (gloo on CPU, nccl with --device cuda); every process owns its own batch of --num-envs robots.
 """
 from __future__ import annotations
@@ -47,6 +50,17 @@ def _int_at_least(minimum: int):
 _positive_int, _non_negative_int = _int_at_least(1), _int_at_least(0)
 
 
+def _positive_float(text: str) -> float:
+    """An argparse `type`: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got '{text}'") from None
+    if not 0.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value:g}")
+    return value
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = ArgumentParser(prog="train.py", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--robot", required=True, choices=robots.available())
@@ -59,6 +73,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--seed", type=_non_negative_int, default=None, help="default: run.seed; rank r of torchrun adds r")
     p.add_argument("--run-dir", default=None, help="output folder (default runs/<robot>_<policy>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint to continue from (models, optimisers, iteration)")
+    p.add_argument("--init-from", default=None, metavar="CKPT",
+                   help="start from another run's weights (iteration 0, fresh optimisers); vision -> noisy allowed")
+    p.add_argument("--action-std", type=_positive_float, default=None, metavar="STD",
+                   help="start this call's Gaussian action noise at STD (after --resume/--init-from, which keep the "
+                        "learnt one; a new run starts at policy.init_noise_std)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any resolved key, e.g. --set train.precision=bf16 (repeatable)")
     p.add_argument("--verbose", action="store_true", help="print rsl-rl's full block every iteration")
@@ -92,7 +111,7 @@ def resolve(args: argparse.Namespace) -> dict:
     return resolved
 
 
-def header(exp, run_dir: Path, resume: str | None) -> str:
+def header(exp, run_dir: Path, resume: str | None, init_from: str | None = None) -> str:
     """The few lines a person needs before iteration 0 (the whole configuration is in config.yaml)."""
     lines = [f"VB-Com training: robot {exp.run.robot}, policy {exp.policy.type}, terrain {exp.run.terrain}, "
              f"{exp.run.num_envs} envs, device {exp.run.device}, precision {exp.train.precision}, "
@@ -100,6 +119,8 @@ def header(exp, run_dir: Path, resume: str | None) -> str:
              f"run folder: {run_dir} (resolved configuration: {run_dir / 'config.yaml'})"]
     if resume:
         lines.append(f"resuming from {resume}")
+    if init_from:
+        lines.append(f"initialised from the weights of {init_from}")
     return "\n".join(lines)
 
 
@@ -118,6 +139,15 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     run_dir = Path(exp.run.run_dir or REPO_ROOT / "runs" / f"{exp.run.robot}_{exp.policy.type}_{time.strftime('%Y%m%d-%H%M%S')}")
     check_creatable_dir(run_dir, "--run-dir")
     resume = None
+    if args.resume and args.init_from:
+        raise ValueError("--resume and --init-from exclude each other: --resume continues a run (its iteration "
+                         "count and optimisers), --init-from starts a new one from another run's weights")
+    if args.init_from:
+        from vbcom.checkpoint import check_init_source, check_networks, load_checkpoint
+
+        source = load_checkpoint(args.init_from)
+        check_init_source(source, exp.run.robot, exp.policy.type, args.init_from)
+        check_networks(source, resolved["policy"], args.init_from)
     if args.resume:
         from vbcom.checkpoint import check_kind, check_networks, load_checkpoint
 
@@ -133,11 +163,11 @@ def main(argv: list[str] | None = None) -> Path:
     import yaml
 
     args = parse_args(argv)
-    resolved, exp, run_dir, resume = validate(args)
-
     from vbcom.update_threads import prefer_passive_openmp
 
-    openmp = prefer_passive_openmp()  # before torch loads OpenMP (vbcom/update_threads.py)
+    # before torch loads OpenMP (vbcom/update_threads.py): validate() loads torch for --resume/--init-from
+    openmp = prefer_passive_openmp()
+    resolved, exp, run_dir, resume = validate(args)
     import torch
 
     from envs.parkour_env import ParkourEnv
@@ -151,7 +181,7 @@ def main(argv: list[str] | None = None) -> Path:
         if info.is_main:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
-            print(header(exp, run_dir, args.resume), flush=True)
+            print(header(exp, run_dir, args.resume, args.init_from), flush=True)
         seed = exp.run.seed + info.global_rank  # each process its own robots and noise
         torch.manual_seed(seed)
         env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
@@ -170,6 +200,13 @@ def main(argv: list[str] | None = None) -> Path:
             how = ("" if has_optimizers(resume) else " from a slim checkpoint (no optimiser state): fresh "
                    f"optimisers, learning rate {runner.alg.learning_rate:g}")
             print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
+        if args.init_from is not None:
+            src = runner.init_from(args.init_from)
+            print(f"initialised from {src['path']} ({src['policy_type']} policy, {src['iterations']} iterations): "
+                  f"fresh optimisers, learning rate {runner.alg.learning_rate:g}, iteration 0", flush=True)
+        if args.action_std is not None:
+            runner.set_action_std(args.action_std)
+            print(f"action noise std set to {args.action_std:g} for every joint", flush=True)
     except BaseException:
         if created:  # nothing was trained: leave no half-made run folder behind
             shutil.rmtree(run_dir, ignore_errors=True)

@@ -102,6 +102,10 @@ class _Boom:
     (["--set", "train.update_threads_probe_every=0"], ["update_threads_probe_every must be >= 1, got 0"]),
     (["--set", "train.algorithm.learning_rate=fast"], ["learning_rate: expected a number, got 'fast'"]),
     (["--set", "nonsense"], ["override 'nonsense' must look like key.path=value"]),
+    (["--action-std", "0"], ["--action-std", "expected a number > 0, got 0"]),
+    (["--action-std", "-0.3"], ["--action-std", "expected a number > 0, got -0.3"]),
+    (["--action-std", "nan"], ["--action-std", "expected a number > 0, got nan"]),
+    (["--action-std", "wide"], ["--action-std", "expected a number > 0, got 'wide'"]),
 ])
 def test_train_bad_input_is_one_line_before_any_work(tmp_path, capsys, extra, fragments):
     argv = [*TRAIN, "--run-dir", str(tmp_path / "run")]
@@ -125,6 +129,22 @@ def test_resume_from_a_file_that_is_no_checkpoint(tmp_path, capsys, ckpts, which
 def test_resume_from_another_robot_or_policy_type(tmp_path, capsys, ckpts, which, fragment):
     code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--resume", str(ckpts[which])], capsys)
     _assert_one_line(code, lines, "train.py", str(ckpts[which]), fragment)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("which, fragment", [("h1_vision", "robot 'h1', expected 'g1'"),
+                                             ("g1_blind", "policy type 'blind', expected one of ['noisy', 'vision']")])
+def test_init_from_another_robot_or_other_observations(tmp_path, capsys, ckpts, which, fragment):
+    code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--init-from", str(ckpts[which])],
+                       capsys)
+    _assert_one_line(code, lines, "train.py", "cannot initialise this run", str(ckpts[which]), fragment)
+    assert not (tmp_path / "run").exists()
+
+
+def test_init_from_and_resume_together(tmp_path, capsys, ckpts):
+    code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--resume", str(ckpts["g1_vision"]),
+                                    "--init-from", str(ckpts["g1_vision"])], capsys)
+    _assert_one_line(code, lines, "train.py", "--resume and --init-from exclude each other")
     assert not (tmp_path / "run").exists()
 
 

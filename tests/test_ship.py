@@ -90,6 +90,23 @@ def test_card_commands_compose_the_checkpoint_configuration(shipped, which):
     assert resolved == expected
 
 
+def test_card_of_a_run_started_from_other_weights_names_its_source(runs, tmp_path):
+    """The Noisy Perceptive baseline fine-tuned from the vision run (train.py --init-from): its card says so,
+    and its reproduce command starts from the same source weights."""
+    noisy = train.main(["--robot", "g1", "--policy", "noisy", "--num-envs", str(ENVS), "--max-iterations", "1",
+                        "--run-dir", str(tmp_path / "noisy"), "--init-from", str(runs["vision"]), *SETS])
+    out = tmp_path / "ck" / "g1"
+    ship.main(["--noisy", str(noisy), "--out", str(out), "--machine", "test machine"])
+    card = load_checkpoint(out / "noisy.pt")["meta"]["card"]
+    assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS}
+    readme = (out.parent / "README.md").read_text()
+    assert (f"| initialised from | the weights of `{runs['vision']}` (vision policy, {ITERS} iterations; "
+            "train.py --init-from)") in readme
+    assert "Reproduce (from the same source weights):" in readme
+    argv = shlex.split(card["reproduce"])
+    assert argv[argv.index("--init-from") + 1] == str(runs["vision"]) and argv[argv.index("--max-iterations") + 1] == "1"
+
+
 def test_resume_from_a_slim_checkpoint_starts_fresh_optimisers(shipped, tmp_path, capsys):
     last = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
                        "--run-dir", str(tmp_path / "resumed"), "--resume", str(shipped / "vision.pt"), *SETS])

@@ -111,3 +111,72 @@ def test_resume_from_the_command_line_continues_the_count(tmp_path, capsys):
     assert second == tmp_path / "b" / "model_3.pt"  # 1 + 2 completed iterations
     assert load_policy(second).iteration == 3
     assert "resuming from" in capsys.readouterr().out
+
+
+def test_init_from_starts_a_new_run_from_another_policy_types_weights(tmp_path, capsys):
+    """The Noisy Perceptive baseline from vision weights: iteration 0, the source's weights exactly, and the
+    source named in every checkpoint's meta (the model card's 'initialised from' row)."""
+    import torch
+
+    from vbcom.checkpoint import load_checkpoint
+
+    common = ["--robot", "g1", "--terrain", "flat", "--num-envs", "8", *_sets(TINY)]
+    vision = train.main([*common, "--policy", "vision", "--max-iterations", "1", "--run-dir", str(tmp_path / "v")])
+    src = load_checkpoint(vision)
+    noisy_dir = tmp_path / "n"
+    # --max-iterations 1 with a huge save interval: only the final checkpoint, which we compare after 1 update
+    # another seed than the source's: without --init-from its networks would start elsewhere (the control below)
+    noisy = train.main([*common, "--policy", "noisy", "--max-iterations", "1", "--run-dir", str(noisy_dir),
+                        "--seed", "7", "--init-from", str(vision)])
+    out = capsys.readouterr().out
+    assert f"initialised from {vision} (vision policy, 1 iterations)" in out
+    assert noisy == noisy_dir / "model_1.pt"  # a new count: 0 + 1, not 1 + 1
+    ckpt = load_checkpoint(noisy)
+    assert ckpt["meta"]["policy_type"] == "noisy"
+    assert ckpt["meta"]["init_from"] == {"path": str(vision), "policy_type": "vision", "iterations": 1}
+    # one PPO update moved the weights from the source's, but only a little: started from them, not at random
+    for key, before in src["actor_state_dict"].items():
+        after = ckpt["actor_state_dict"][key]
+        assert after.shape == before.shape
+        if before.is_floating_point() and before.numel() > 1:
+            assert (after - before).abs().max() < 0.05, key
+    fresh = train.main([*common, "--policy", "noisy", "--max-iterations", "1", "--run-dir", str(tmp_path / "f"),
+                        "--seed", "7"])
+    weights = [k for k, v in src["actor_state_dict"].items() if k.endswith("weight") and v.dim() == 2]
+    far = max(float((load_checkpoint(fresh)["actor_state_dict"][k] - src["actor_state_dict"][k]).abs().max())
+              for k in weights)
+    assert far > 0.05  # the same run without --init-from is nowhere near the source's weights
+
+
+def test_action_std_restarts_the_learnt_noise_of_a_resumed_run(tmp_path, capsys):
+    import torch
+
+    from vbcom.checkpoint import load_checkpoint
+
+    common = ["--robot", "g1", "--policy", "blind", "--terrain", "flat", "--num-envs", "8", *_sets(TINY)]
+    first = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "a"),
+                        "--set", "policy.init_noise_std=0.8"])
+    learnt = load_checkpoint(first)["actor_state_dict"]["distribution.std_param"]
+    assert (learnt - 0.8).abs().max() < 0.01  # one update moves it by about the learning rate per step
+    second = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "b"), "--resume", str(first),
+                         "--action-std", "0.2"])
+    assert "action noise std set to 0.2 for every joint" in capsys.readouterr().out
+    std = load_checkpoint(second)["actor_state_dict"]["distribution.std_param"]
+    assert std.shape == learnt.shape and (std - 0.2).abs().max() < 0.01
+    assert torch.all(std < 0.5)
+
+
+def test_passive_openmp_is_set_before_a_resume_checkpoint_loads_torch(tmp_path):
+    """--resume and --init-from read their checkpoint (torch) while validating: OMP_WAIT_POLICY must be set
+    before that, or the update's OpenMP threads spin on shared cores (the issue-10 collapse)."""
+    import os
+
+    common = ["--robot", "g1", "--policy", "blind", "--terrain", "flat", "--num-envs", "8", *_sets(TINY)]
+    first = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "a")])
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    for option in ("--resume", "--init-from"):
+        out = subprocess.run([sys.executable, str(REPO / "train.py"), *common, "--max-iterations", "1",
+                              "--run-dir", str(tmp_path / option.strip("-")), option, str(first)],
+                             capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert "OMP_WAIT_POLICY=PASSIVE (set by train.py)" in out.stdout, option

@@ -96,11 +96,32 @@ def check_kind(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<ch
         raise CheckpointMismatchError(f"checkpoint {path} was trained for another run: " + "; ".join(problems))
 
 
-def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<checkpoint>") -> None:
-    """Raise CheckpointMismatchError naming every field whose expected and found values differ."""
+# policy types whose observations (and so networks) are the same: a run of one may start from the other's
+# weights (train.py --init-from), e.g. the Noisy Perceptive baseline fine-tuned from the vision policy
+SAME_OBSERVATIONS = ({"vision", "noisy"},)
+
+
+def check_init_source(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<checkpoint>") -> None:
+    """Refuse --init-from weights of another robot, or of a policy type that sees other observations."""
     found = ckpt["meta"]
     problems = []
-    for key in ("robot", "policy_type"):
+    if found.get("robot") != robot:
+        problems.append(f"robot {found.get('robot')!r}, expected {robot!r}")
+    source = found.get("policy_type")
+    if source != policy_type and not any({source, policy_type} <= group for group in SAME_OBSERVATIONS):
+        valid = sorted({policy_type}.union(*(g for g in SAME_OBSERVATIONS if policy_type in g)))
+        problems.append(f"policy type {source!r}, expected one of {valid} (the same observations)")
+    if problems:
+        raise CheckpointMismatchError(f"checkpoint {path} cannot initialise this run: " + "; ".join(problems))
+
+
+def check_compatible(ckpt: dict, expected_meta: dict, path: str | Path = "<checkpoint>",
+                     keys: tuple[str, ...] = ("robot", "policy_type")) -> None:
+    """Raise CheckpointMismatchError naming every field whose expected and found values differ (the meta
+    `keys` and every observation size)."""
+    found = ckpt["meta"]
+    problems = []
+    for key in keys:
         if found.get(key) != expected_meta[key]:
             problems.append(f"{key}: expected {expected_meta[key]!r}, found {found.get(key)!r}")
     for key, value in expected_meta["obs_dims"].items():

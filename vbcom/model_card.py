@@ -89,9 +89,10 @@ def set_overrides(config: dict) -> list[str]:
     return out
 
 
-def train_commands(config: dict, iterations: int, shipped: str | Path) -> dict[str, str]:
+def train_commands(config: dict, iterations: int, shipped: str | Path, init_from: dict | None = None) -> dict[str, str]:
     """`resume`: continue from the shipped file (fresh optimisers); `reproduce`: the same configuration
-    trained from scratch for the same number of iterations."""
+    trained for the same number of iterations, from scratch or, for a run started with --init-from, from
+    the same source weights."""
     run = config["run"]
     base = ["python", "train.py", "--robot", run["robot"], "--policy", config["policy"]["type"],
             "--terrain", run["terrain"]]
@@ -101,7 +102,8 @@ def train_commands(config: dict, iterations: int, shipped: str | Path) -> dict[s
     name = f"{run['robot']}_{config['policy']['type']}"
     resume = base + ["--resume", str(shipped), "--run-dir", f"runs/{name}_resumed",
                      "--max-iterations", str(config["train"]["max_iterations"])] + sets
-    reproduce = base + ["--run-dir", f"runs/{name}_reproduced", "--max-iterations", str(iterations)] + sets
+    reproduce = base + (["--init-from", init_from["path"]] if init_from else []) + [
+        "--run-dir", f"runs/{name}_reproduced", "--max-iterations", str(iterations)] + sets
     return {"resume": shlex.join(resume), "reproduce": shlex.join(reproduce)}
 
 
@@ -128,7 +130,8 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "tl_final": level / (rows - 1) if level is not None and rows > 1 else None,
         "goals_pct_final": _final(scalars["goals"], 100.0), "success_pct_final": _final(scalars["success"], 100.0),
         "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
-        "shipped_at": time.strftime("%Y-%m-%d %H:%M"), **train_commands(config, iterations, shipped),
+        "init_from": ckpt["meta"].get("init_from"), "shipped_at": time.strftime("%Y-%m-%d %H:%M"),
+        **train_commands(config, iterations, shipped, ckpt["meta"].get("init_from")),
     }
     return card, scalars
 
@@ -190,6 +193,11 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
             (f"mean reward (last {FINAL_WINDOW} iterations)", _num(card["reward_final"], ".2f")),
             ("trained from", f"`{card['source']}` (logs: {', '.join(f'`{d}`' for d in card['log_dirs'])}), "
                              f"shipped {card['shipped_at']}")]
+    if card.get("init_from"):
+        src = card["init_from"]
+        rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
+                                            f"{src['iterations']} iterations; train.py --init-from); the "
+                                            "iterations and samples above are this run's own"))
     if guard:
         rows.append(("joint-speed guard (VBComPolicy default)",
                      f"{guard['max_joint_speed']:.2f} rad/s: 99th percentile of the largest joint speed per step, "
@@ -197,7 +205,9 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
     lines += ["| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     lines += ["", f"![{role} learning curve]({rel}/{role}_curve.png)", "",
               "Resume (fresh optimisers; the full training state stays in runs/, out of git):", "",
-              "```", card["resume"], "```", "", "Reproduce from scratch:", "", "```", card["reproduce"], "```", ""]
+              "```", card["resume"], "```", "",
+              "Reproduce (from the same source weights):" if card.get("init_from") else "Reproduce from scratch:",
+              "", "```", card["reproduce"], "```", ""]
     return "\n".join(lines)
 
 

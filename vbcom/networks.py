@@ -11,6 +11,7 @@ Gaussian output distribution, log-probs, KL, normaliser updates). The critic is 
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 
 import torch
@@ -197,6 +198,17 @@ class VBComActor(nn.Module):
         self.core = core
         self.distribution = GaussianDistribution(num_actions, init_std=init_noise_std)
         self.distribution.init_mlp_weights(self.core.mlp)
+
+    def set_action_std(self, std: float) -> nn.Parameter:
+        """Set every action's noise std to `std` (a resumed run's learnt std otherwise carries over); returns
+        the parameter, whose optimiser state the caller drops."""
+        if not std > 0.0:
+            raise ValueError(f"the action std must be > 0, got {std}")
+        dist = self.distribution
+        param = dist.std_param if dist.std_type == "scalar" else dist.log_std_param
+        with torch.no_grad():
+            param.fill_(std if dist.std_type == "scalar" else math.log(std))
+        return param
 
     # --- forward passes --------------------------------------------------------------------------
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:

@@ -25,7 +25,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
-from vbcom.checkpoint import check_compatible, has_optimizers, load_checkpoint, make_meta, save_checkpoint
+from vbcom.checkpoint import check_compatible, check_init_source, has_optimizers, load_checkpoint, make_meta, save_checkpoint
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
@@ -195,6 +195,33 @@ class VBComRunner(OnPolicyRunner):
             for group in self.alg.optimizer.param_groups:
                 group["lr"] = self.alg.learning_rate
         return ckpt.get("infos")
+
+    def init_from(self, path: str | Path, map_location: str | None = None) -> dict:
+        """Start from another run's weights (train.py --init-from): actor with its velocity estimator,
+        critic, return estimator and normalisers, and the adaptive learning rate; fresh optimisers and this
+        run's iteration count (0). The source may be of another policy type with the same observations
+        (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision policy). Its
+        path, type and iterations go to every checkpoint's meta["init_from"] (the model card shows them)."""
+        ckpt = load_checkpoint(path, map_location=map_location or self.device)
+        check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
+        check_compatible(ckpt, self.meta, path, keys=("robot",))
+        self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": False, "iteration": False, "rnd": False},
+                      True)
+        if "learning_rate" in ckpt:
+            self.alg.learning_rate = float(ckpt["learning_rate"])
+            for group in self.alg.optimizer.param_groups:
+                group["lr"] = self.alg.learning_rate
+        source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
+        self.meta["init_from"] = {"path": str(path), "policy_type": ckpt["meta"]["policy_type"],
+                                  "iterations": int(ckpt["iter"]), **({"from": source} if source else {})}
+        return self.meta["init_from"]
+
+    def set_action_std(self, std: float) -> None:
+        """Restart the Gaussian action noise at `std` (train.py --action-std), dropping that parameter's Adam
+        moments: with the regularisation clipped on every step the entropy bonus alone moved the learnt std
+        (0.30 -> 0.78 in 1,000 G1 iterations), and a resumed run would keep it."""
+        param = self.alg.actor.set_action_std(std)
+        self.alg.optimizer.state.pop(param, None)
 
     def last_checkpoint(self) -> Path | None:
         """The newest model_<it>.pt of this run's log folder."""
