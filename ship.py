@@ -2,7 +2,7 @@
 
     python ship.py [--vision RUN/model_N.pt] [--blind RUN/model_N.pt] [--noisy RUN/model_N.pt]
                    [--out checkpoints/<robot>] [--logs ROLE=RUN_DIR ...] [--machine TEXT]
-                   [--guard-cfg cfg/eval/paper.yaml] [--no-guard]
+                   [--guard-cfg cfg/eval/paper.yaml] [--no-guard] [--history ROLE=TEXT ...]
 
 For every policy given, writes <out>/<role>.pt (a slim checkpoint, vbcom.shipping: no optimiser state,
 at most 10 MB, loadable with weights_only=True) with its model card in meta["card"] and
@@ -10,7 +10,8 @@ at most 10 MB, loadable with weights_only=True) with its model card in meta["car
 the --logs folders, one per session of a resumed run). A shipped vision policy gets its joint-speed guard
 calibrated first (`play.py --calibrate-guard`, protocol --guard-cfg) and stored in its meta, unless
 --no-guard. Then <out>/../README.md is rewritten from the cards of every shipped checkpoint. --machine
-names the machine that trained (default: this one's CPU model). Every input is checked before any file is
+names the machine that trained (default: this one's CPU model); --history adds what the configuration
+cannot say (a setting changed mid-run, e.g. --action-std on a resume) as a row of the role's card. Every input is checked before any file is
 written; a bad one ends with one line `ship.py: error: ...` and exit status 2.
 """
 from __future__ import annotations
@@ -35,6 +36,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--machine", help="the machine that trained, for the model card (default: this CPU model)")
     p.add_argument("--guard-cfg", default=str(REPO / "cfg" / "eval" / "paper.yaml"),
                    help="evaluation protocol of the guard calibration (default cfg/eval/paper.yaml)")
+    p.add_argument("--history", action="append", default=[], metavar="ROLE=TEXT",
+                   help="a line on how the run was trained, for the role's model card (repeatable)")
     p.add_argument("--no-guard", action="store_true", help="ship a vision policy without calibrating its guard")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
@@ -55,6 +58,19 @@ def _logs(args, given: dict) -> dict[str, list[Path]]:
     return {role: logs.get(role, [Path(path).parent]) for role, path in given.items()}
 
 
+def _history(args, given: dict) -> dict[str, str]:
+    """role -> the --history lines of that role, joined."""
+    found: dict[str, list[str]] = {}
+    for text in args.history:
+        role, sep, line = text.partition("=")
+        if not sep or role not in ROLES or not line.strip():
+            raise ValueError(f"--history '{text}': expected ROLE=TEXT with ROLE one of {list(ROLES)} and a text")
+        if role not in given:
+            raise ValueError(f"--history '{text}': no --{role} checkpoint is shipped")
+        found.setdefault(role, []).append(line.strip())
+    return {role: " ".join(lines) for role, lines in found.items()}
+
+
 def main(argv=None) -> dict:
     args = build_parser().parse_args(argv)
     given = {role: getattr(args, role) for role in ROLES if getattr(args, role)}
@@ -63,6 +79,7 @@ def main(argv=None) -> dict:
     for role, path in given.items():
         check_readable_file(path, f"--{role}")
     logs = _logs(args, given)
+    history = _history(args, given)
     if "vision" in given and not args.no_guard:
         check_readable_file(args.guard_cfg, "--guard-cfg")
 
@@ -93,6 +110,8 @@ def main(argv=None) -> dict:
         dest = shipped_path(out, role)
         shown = dest.resolve().relative_to(REPO) if dest.resolve().is_relative_to(REPO) else dest.resolve()
         card, scalars = card_facts(ckpt, logs[role], shown, given[role], args.machine)
+        if role in history:
+            card["history"] = history[role]
         path = write_slim(given[role], dest, card, guard if role == "vision" else None)
         curve = plot_curve(scalars, out / f"{role}_curve.png",
                            f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples")

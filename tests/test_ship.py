@@ -96,13 +96,15 @@ def test_card_of_a_run_started_from_other_weights_names_its_source(runs, tmp_pat
     noisy = train.main(["--robot", "g1", "--policy", "noisy", "--num-envs", str(ENVS), "--max-iterations", "1",
                         "--run-dir", str(tmp_path / "noisy"), "--init-from", str(runs["vision"]), *SETS])
     out = tmp_path / "ck" / "g1"
-    ship.main(["--noisy", str(noisy), "--out", str(out), "--machine", "test machine"])
+    ship.main(["--noisy", str(noisy), "--out", str(out), "--machine", "test machine",
+               "--history", "noisy=action std reset to 0.3", "--history", "noisy=at iteration 1."])
     card = load_checkpoint(out / "noisy.pt")["meta"]["card"]
     assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS}
     readme = (out.parent / "README.md").read_text()
     assert (f"| initialised from | the weights of `{runs['vision']}` (vision policy, {ITERS} iterations; "
             "train.py --init-from)") in readme
     assert "Reproduce (from the same source weights):" in readme
+    assert "| history | action std reset to 0.3 at iteration 1. |" in readme
     argv = shlex.split(card["reproduce"])
     assert argv[argv.index("--init-from") + 1] == str(runs["vision"]) and argv[argv.index("--max-iterations") + 1] == "1"
 
@@ -212,7 +214,9 @@ def test_ship_bad_input_fails_before_writing(runs, tmp_path):
              (["--vision", str(runs["blind"])], "a 'blind' checkpoint, expected 'vision'"),
              (["--blind", str(runs["blind"]), "--logs", "vision=x"], "no --vision checkpoint is shipped"),
              (["--blind", str(runs["blind"]), "--logs", "wheels=x"], "ROLE one of ['vision', 'blind', 'noisy']"),
-             (["--blind", str(tmp_path / "missing.pt")], "file not found")]
+             (["--blind", str(tmp_path / "missing.pt")], "file not found"),
+             (["--blind", str(runs["blind"]), "--history", "vision=x"], "no --vision checkpoint is shipped"),
+             (["--blind", str(runs["blind"]), "--history", "blind="], "ROLE=TEXT with ROLE one of")]
     for argv, message in cases:
         with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")):
             ship.main(argv + ["--out", str(out)])

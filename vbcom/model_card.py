@@ -198,6 +198,8 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
                                             f"{src['iterations']} iterations; train.py --init-from); the "
                                             "iterations and samples above are this run's own"))
+    if card.get("history"):
+        rows.append(("history", card["history"]))
     if guard:
         rows.append(("joint-speed guard (VBComPolicy default)",
                      f"{guard['max_joint_speed']:.2f} rad/s: 99th percentile of the largest joint speed per step, "
