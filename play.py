@@ -154,7 +154,8 @@ def method_specs(cfg, args) -> list:
     return [MethodSpec(kind, rule=_rule(args) if kind == "vbcom" else {}) for kind in cfg.methods]
 
 
-def _env_factory(shared: dict, specs: list, cfg):
+def _env_factory(shared: dict, specs: list, cfg, num_envs: int | None = None):
+    """make_env() for the protocol: `num_envs` robots (default: one setting's episodes)."""
     import robots
     from envs.parkour_env import ParkourEnv
     from vbcom.evaluation.runner import eval_env_cfg
@@ -165,7 +166,8 @@ def _env_factory(shared: dict, specs: list, cfg):
         raise ValueError("no checkpoint given: pass --vision and/or --blind (and --noisy for the noisy baseline)")
     env_cfg = eval_env_cfg(source.cfg, cfg)
     robot = robots.load(source.robot)
-    return (lambda: ParkourEnv(env_cfg, robot, num_envs=cfg.episodes, device="cpu", seed=cfg.seed)), env_cfg
+    n = cfg.episodes if num_envs is None else num_envs
+    return (lambda: ParkourEnv(env_cfg, robot, num_envs=n, device="cpu", seed=cfg.seed)), env_cfg
 
 
 def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
@@ -174,25 +176,27 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
     from tqdm import tqdm
 
     from vbcom.evaluation.methods import MethodSpec, build_method
-    from vbcom.evaluation.runner import reseed
+    from vbcom.evaluation.runner import batch_size, batch_terrains, reseed
 
-    make_env, _ = _env_factory(shared, [], cfg)
+    make_env, _ = _env_factory(shared, [], cfg, batch_size(cfg))
     env = make_env()
     method = build_method(MethodSpec("vision"), shared, env.num_envs)
     speeds = []
-    for terrain in tqdm(cfg.terrains, desc="calibrating guard", disable=not progress):
-        for repeat in range(cfg.repeats):
-            env.perception.set_noise("gaussian", 0.0)
-            reseed(env, cfg.seed * 1000 + repeat)
-            env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain)
-            obs, alive = env.get_observations(), torch.ones(env.num_envs, dtype=torch.bool)
-            for _ in range(env.max_episode_length):
-                obs, _, dones, _ = env.step(method.act(obs))
-                # a robot done on this step was already reset: its joint state is the next episode's
-                alive &= ~dones.bool()
-                speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
-                if not alive.any():
-                    break
+    # the protocol's layout (EvalCfg.batch): every terrain x repeat in one batch, or one batch each
+    runs = ([(batch_terrains(cfg)[1], cfg.seed * 1000)] if cfg.batch == "terrains_repeats" else
+            [(t, cfg.seed * 1000 + r) for t in cfg.terrains for r in range(cfg.repeats)])
+    for terrain, seed in tqdm(runs, desc="calibrating guard", disable=not progress):
+        env.perception.set_noise("gaussian", 0.0)
+        reseed(env, seed)
+        env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain)
+        obs, alive = env.get_observations(), torch.ones(env.num_envs, dtype=torch.bool)
+        for _ in range(env.max_episode_length):
+            obs, _, dones, _ = env.step(method.act(obs))
+            # a robot done on this step was already reset: its joint state is the next episode's
+            alive &= ~dones.bool()
+            speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
+            if not alive.any():
+                break
     s = np.concatenate(speeds)
     result = {"max_joint_speed_p99": float(np.percentile(s, 99)), "p50": float(np.percentile(s, 50)),
               "max": float(s.max()), "steps": int(s.size), "terrains": cfg.terrains, "repeats": cfg.repeats}
@@ -277,7 +281,9 @@ def main(argv=None) -> dict:
                 "vision_checkpoint": str(vision.path), "blind_checkpoint": str(shared["blind"].path)}
         policy = VBComPolicy.from_loaded(vision, shared["blind"], num_envs=args.export_batch, **rule)
         paths["export"] = export_vbcom(policy, args.export, meta)
-    make_env, env_cfg = _env_factory(shared, specs, cfg)
+    from vbcom.evaluation.runner import batch_size
+
+    make_env, env_cfg = _env_factory(shared, specs, cfg, batch_size(cfg))
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
     num_goals = env_cfg.terrain.num_goals
     ablation = cfg.ablation if cfg.ablation != "none" else None
@@ -296,7 +302,8 @@ def main(argv=None) -> dict:
         from vbcom.evaluation.video import record_setting
 
         level = max(cfg.levels)
-        paths["video"] = record_setting(make_env, specs[0], shared, cfg, cfg.terrains[0], cfg.noises[0], level,
+        one_setting, _ = _env_factory(shared, specs, cfg)  # the video's batch: one setting's episodes
+        paths["video"] = record_setting(one_setting, specs[0], shared, cfg, cfg.terrains[0], cfg.noises[0], level,
                                         args.video, robots=min(args.video_robots, cfg.episodes))
     fig = plots.plot_returns(results, figs / "returns.png", cfg.trace_steps, dt)
     if fig is not None:

@@ -20,21 +20,29 @@ from envs.parkour_state import yaw_quat
 class EvalHooksMixin:
     """`set_eval_mode`, `clear_eval_mode`, `pop_episode_metrics` and `place_robots` of `ParkourEnv`."""
 
-    def set_eval_mode(self, level: float = 1.0, terrain_type: str | None = None, record_episodes: bool = True) -> None:
-        """Fix every robot on the row nearest `level` (TL in [0, 1]) and columns of `terrain_type`
-        (all columns when None), turn the curriculum off, record per-episode metrics, reset all."""
+    def set_eval_mode(self, level: float = 1.0, terrain_type: str | list[str] | None = None,
+                      record_episodes: bool = True) -> None:
+        """Fix every robot on the row nearest `level` (TL in [0, 1]) and columns of `terrain_type` (all
+        columns when None; a list gives each robot its own type, num_envs entries: several evaluation
+        settings in one batch), turn the curriculum off, record per-episode metrics, reset all."""
         if not 0.0 <= float(level) <= 1.0:
             raise ValueError(f"level must be a terrain level in [0, 1], got {level}")
         row = int(np.argmin(np.abs(self.terrain.levels - float(level))))
         types = self.terrain.col_types
-        if terrain_type is None:
-            cols = np.arange(len(types))
-        else:
-            cols = np.array([c for c, t in enumerate(types) if t == terrain_type])
+        per_env = [terrain_type] * self.num_envs if terrain_type is None or isinstance(terrain_type, str) \
+            else list(terrain_type)
+        if len(per_env) != self.num_envs:
+            raise ValueError(f"terrain_type: {len(per_env)} types for {self.num_envs} robots; give one type, "
+                             "None, or one per robot")
+        env_cols_np = np.empty(self.num_envs, dtype=np.int64)
+        for name in dict.fromkeys(per_env):  # each type's robots cycle through that type's columns
+            cols = np.arange(len(types)) if name is None else np.array([c for c, t in enumerate(types) if t == name])
             if cols.size == 0:
-                raise ValueError(f"terrain type {terrain_type!r} has no column in this terrain; "
+                raise ValueError(f"terrain type {name!r} has no column in this terrain; "
                                  f"available types: {sorted(set(types))}")
-        env_cols = torch.tensor(cols[np.arange(self.num_envs) % cols.size], dtype=torch.long, device=self.device)
+            mine = np.array([i for i, t in enumerate(per_env) if t == name])
+            env_cols_np[mine] = cols[np.arange(mine.size) % cols.size]
+        env_cols = torch.tensor(env_cols_np, dtype=torch.long, device=self.device)
         env_rows = torch.full((self.num_envs,), row, dtype=torch.long, device=self.device)
         self.eval_tiles = (env_rows, env_cols)
         self.metrics.recording = record_episodes

@@ -258,3 +258,106 @@ def test_video_of_a_few_robots_labelled_with_the_acting_policy(checkpoints, tmp_
 def test_video_needs_a_video_file_name(checkpoints, tmp_path):
     with pytest.raises(ValueError, match="--video .*x.avi: give a .mp4 or .gif file name"):
         play.main(_args(checkpoints, tmp_path / "out", "--video", str(tmp_path / "x.avi")))
+
+
+def _eval_env(checkpoints, cfg, num_envs):
+    import robots
+    from envs.parkour_env import ParkourEnv
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    vision = load_policy(checkpoints["vision"])
+    return vision, ParkourEnv(eval_env_cfg(vision.cfg, cfg), robots.load("g1"), num_envs=num_envs, seed=0)
+
+
+def test_set_eval_mode_with_one_type_per_robot_puts_each_on_its_own_type(checkpoints):
+    from vbcom.evaluation.protocol import EvalCfg
+
+    _, env = _eval_env(checkpoints, EvalCfg(max_episode_s=0.4), 6)
+    wanted = ["gap", "gap", "hurdle", "obstacle", "obstacle", "flat"]
+    env.set_eval_mode(level=1.0, terrain_type=wanted)
+    rows, cols = env.eval_tiles
+    assert [env.terrain.col_types[c] for c in cols.tolist()] == wanted
+    assert set(rows.tolist()) == {int(np.argmin(np.abs(env.terrain.levels - 1.0)))}
+    with pytest.raises(ValueError, match="5 types for 6 robots"):
+        env.set_eval_mode(terrain_type=wanted[:5])
+    with pytest.raises(ValueError, match="'stairs' has no column"):
+        env.set_eval_mode(terrain_type=wanted[:5] + ["stairs"])
+
+
+def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_robots(checkpoints):
+    """terrains x repeats of one (method, noise, level) in one batch: every robot's episode lands in exactly
+    one result, the block of (terrain, repeat) ran on that terrain, and the split equals the whole record."""
+    from vbcom.evaluation import runner
+    from vbcom.evaluation.methods import MethodSpec
+    from vbcom.evaluation.protocol import EvalCfg
+
+    cfg = EvalCfg(methods=["vision", "blind"], noises=["forward"], levels=[0.0, 1.0], terrains=["gap", "hurdle"],
+                  repeats=2, episodes=3, max_episode_s=0.3)
+    assert runner.batch_size(cfg) == 12
+    vision, env = _eval_env(checkpoints, cfg, runner.batch_size(cfg))
+    from vbcom.checkpoint import load_policy
+
+    shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
+    records = []
+    real = runner.run_setting
+
+    def spy(env_, method, cfg_, terrain, noise, level, seed):
+        rec = real(env_, method, cfg_, terrain, noise, level, seed)
+        records.append((terrain, noise, level, seed, rec.arrays()))
+        rows, cols = env_.eval_tiles
+        assert [env_.terrain.col_types[c] for c in cols.tolist()] == terrain  # every robot on its own type
+        return rec
+
+    runner.run_setting = spy
+    try:
+        results = runner.evaluate(cfg, [MethodSpec("vision"), MethodSpec("blind")], shared, lambda: env, progress=False)
+    finally:
+        runner.run_setting = real
+    # vision: 2 levels x (2 terrains x 2 repeats); blind (no heightmap): once, noise 'none'
+    assert len(records) == 3 and all(seed == 0 for *_, seed, _ in records)
+    assert records[0][0] == ["gap"] * 6 + ["hurdle"] * 6
+    assert len(results) == 3 * 4
+    keys = [(r.kind, r.terrain, r.noise, r.level, r.repeat) for r in results]
+    assert len(set(keys)) == len(keys)
+    assert {(r.terrain, r.repeat) for r in results} == {("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)}
+    for (terrain, noise, level, _, whole), block in zip(records, (results[0:4], results[4:8], results[8:12])):
+        for g, r in enumerate(block):
+            assert r.arrays["reward"].shape[1] == 3 and r.arrays["failed"].shape == (3,)
+            np.testing.assert_array_equal(r.arrays["reward"], whole["reward"][:, 3 * g:3 * g + 3])
+            np.testing.assert_array_equal(r.arrays["failed"], whole["failed"][3 * g:3 * g + 3])
+            assert terrain[3 * g] == r.terrain
+    # the env must be built for the layout: a wrong size is one clear error, not a silent mismatch
+    with pytest.raises(ValueError, match="the protocol's batch 12"):
+        runner.evaluate(cfg, [MethodSpec("vision")], shared, lambda: _eval_env(checkpoints, cfg, 3)[1], progress=False)
+
+
+def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation import runner
+    from vbcom.evaluation.methods import MethodSpec
+    from vbcom.evaluation.protocol import EvalCfg
+
+    assert runner.batch_size(EvalCfg(batch="setting", episodes=10, repeats=3)) == 10
+    assert runner.batch_size(EvalCfg(episodes=10, repeats=3)) == 90  # gap, hurdle, obstacle x 3 repeats x 10
+    with pytest.raises(ValueError, match="unknown batch layout 'all'; valid batch layouts: "
+                                         r"\['terrains_repeats', 'setting'\]"):
+        EvalCfg(batch="all")
+    cfg = EvalCfg(batch="setting", methods=["vision"], noises=["forward"], levels=[1.0], terrains=["gap", "hurdle"],
+                  repeats=2, episodes=2, max_episode_s=0.3)
+    vision, env = _eval_env(checkpoints, cfg, 2)
+    seeds = []
+    real = runner.run_setting
+
+    def spy(env_, method, cfg_, terrain, noise, level, seed):
+        seeds.append((terrain, seed))
+        return real(env_, method, cfg_, terrain, noise, level, seed)
+
+    runner.run_setting = spy
+    try:
+        results = runner.evaluate(cfg, [MethodSpec("vision")], {"vision": vision}, lambda: env, progress=False)
+    finally:
+        runner.run_setting = real
+    assert seeds == [("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)]  # repeat r: seed * 1000 + r
+    assert [(r.terrain, r.repeat, r.arrays["reward"].shape[1]) for r in results] == [
+        ("gap", 0, 2), ("gap", 1, 2), ("hurdle", 0, 2), ("hurdle", 1, 2)]

@@ -10,7 +10,9 @@ terrain_level: 0.0                       # the lowest level: where the 2026-12-1
 max_episode_s: null                      # s, a fixed length; null = as in training (>= 20 s, stretched to the command)
 command_lin_vel: 0.75                    # m/s, every episode's v_c: just above the paper's 0.71 m/s average velocity
                                          # (evaluation runs without pushes; DR, spawn noise stay: vbcom/evaluation/runner.py)
-seed: 0                                  # repeat r uses env seed seed*1000 + r, shared by all methods
+batch: terrains_repeats                  # terrains x repeats of a (method, noise, level) in one batch (seed*1000);
+                                         # setting: one batch per setting, repeat r with seed*1000 + r
+seed: 0                                  # shared by all methods: the same courses and spawns
 ablation: none                           # none | alpha | period
 alphas: [2.0, 0.5, 0.1, null]            # alpha ablation (Table III); null = without G_th
 late_obstacle_step: null                 # e.g. 100: drop an obstacle ahead of every robot after 2 s

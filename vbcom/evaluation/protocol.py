@@ -1,8 +1,11 @@
 """`EvalCfg`: the evaluation protocol (values in cfg/eval/paper.yaml and cfg/eval/smoke.yaml).
 
 The paper's protocol: every method x noise type x noise level x terrain x repeat runs `episodes` episodes
-side by side as one batch (num_envs = episodes) at the maximum terrain level. Methods that never read the
-heightmap (blind) run once per terrain and repeat, without noise: their row does not depend on the level.
+at the maximum terrain level. Methods that never read the heightmap (blind) run once per terrain and
+repeat, without noise: their row does not depend on the level. `batch` chooses how settings share a
+simulation batch: "terrains_repeats" (default) runs the terrains x repeats of one (method, noise, level)
+side by side (num_envs = episodes x terrains x repeats), "setting" one batch per setting (num_envs =
+episodes), the layout of the results before 2026-12-16.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from robots.configclass import from_dict, load_yaml
 METHOD_KINDS = ("vbcom", "vision", "blind", "noisy")  # what each needs: see vbcom.evaluation.methods
 EVAL_TERRAINS = ("gap", "hurdle", "obstacle", "flat")
 ABLATIONS = ("none", "alpha", "period")
+BATCHES = ("terrains_repeats", "setting")
 
 
 def check_choice(what: str, value: str, valid) -> None:
@@ -36,7 +40,12 @@ class EvalCfg:
     # m/s, the speed command v_c of every evaluation episode (training draws it from a range): 0.75, just
     # above the paper's reported average velocity of VB-Com (0.71 m/s), which includes slow-downs
     command_lin_vel: float = 0.75
-    seed: int = 0  # repeat r of every setting uses env seed `seed * 1000 + r`: the same courses for every method
+    # terrains_repeats: the terrains x repeats of one (method, noise, level) in one batch, env seed `seed * 1000`,
+    # repeat r = robots [r * episodes, (r + 1) * episodes) of each terrain's block (their own spawns, DR draws,
+    # delays); setting: one batch of `episodes` robots per setting, repeat r with env seed `seed * 1000 + r`.
+    # Either way every method sees the same courses and spawns.
+    batch: str = "terrains_repeats"
+    seed: int = 0
     ablation: str = "none"  # none | alpha (alphas below) | period (VB-Com pairs given to play.py --variant)
     alphas: list[Optional[float]] = field(default_factory=lambda: [2.0, 0.5, 0.1, None])  # null = no threshold
     # the late-obstacle scenario: an obstacle dropped `late_obstacle_distance` m ahead of every robot at
@@ -54,6 +63,7 @@ class EvalCfg:
         for t in self.terrains:
             check_choice("terrain", t, EVAL_TERRAINS)
         check_choice("ablation", self.ablation, ABLATIONS)
+        check_choice("batch layout", self.batch, BATCHES)
         for lv in self.levels:
             if not 0.0 <= lv <= 1.0:
                 raise ValueError(f"noise level {lv} is outside [0, 1]; valid levels are 0.0 .. 1.0")

@@ -1,10 +1,15 @@
-"""Run the evaluation protocol on the real environment: every setting as one batch of episodes.
+"""Run the evaluation protocol on the real environment.
 
-A setting (method, terrain, noise, level, repeat) fixes every robot on the evaluation row (terrain level
-`EvalCfg.terrain_level`) and the columns of one terrain type, sets the evaluation noise, reseeds the env
-(seed * 1000 + repeat: the same spawns and commands for every method), resets, and steps until every
-robot has finished one episode. Per-step values are recorded as the episode's own (taken before the env's
-auto-reset): goals reached, collision, base speed, reward, failure.
+A batch fixes every robot on the evaluation row (terrain level `EvalCfg.terrain_level`) and the columns of
+its terrain type, sets the evaluation noise, reseeds the env (the same spawns and commands for every
+method), resets, and steps until every robot has finished one episode. Per-step values are recorded as the
+episode's own (taken before the env's auto-reset): goals reached, collision, base speed, reward, failure.
+
+`EvalCfg.batch` "terrains_repeats" (default) runs the terrains x repeats of one (method, noise, level) as
+one batch of episodes x terrains x repeats robots and splits the record into one result per (terrain,
+repeat); "setting" runs one batch of `episodes` robots per setting (repeat r with seed * 1000 + r). The
+batched layout steps the physics of 9 settings at once instead of paying the per-step Python cost 9 times
+(bench/eval_throughput.py measures both).
 """
 from __future__ import annotations
 
@@ -83,8 +88,10 @@ class StepProbe:
                 "speed": speed_sum - self.speed_sum, "done": dones.bool(), "failed": failed}
 
 
-def run_setting(env, method, cfg: EvalCfg, terrain: str, noise: str, level: float, seed: int) -> SettingRecorder:
-    """One batch of episodes (num_envs = episodes) of `method` at one setting."""
+def run_setting(env, method, cfg: EvalCfg, terrain: str | list[str], noise: str, level: float,
+                seed: int) -> SettingRecorder:
+    """One batch of episodes of `method` at one noise and level: on one terrain type, or with a list, each
+    robot on its own (vbcom.evaluation.runner.batch_terrains)."""
     env.perception.set_noise(noise, level)
     reseed(env, seed)
     env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain, record_episodes=True)
@@ -115,15 +122,52 @@ def settings_of(cfg: EvalCfg, spec: MethodSpec, uses_heightmap: bool) -> list[tu
     return [(t, n, lv, r) for t in cfg.terrains for (n, lv) in noise_levels for r in range(cfg.repeats)]
 
 
+def batch_size(cfg: EvalCfg) -> int:
+    """Robots of the evaluation env: one setting's episodes, or every terrain x repeat of them."""
+    return cfg.episodes * (len(cfg.terrains) * cfg.repeats if cfg.batch == "terrains_repeats" else 1)
+
+
+def batch_terrains(cfg: EvalCfg) -> tuple[list[tuple[str, int]], list[str]]:
+    """((terrain, repeat) of each block of `episodes` robots, the terrain type of every robot)."""
+    groups = [(t, r) for t in cfg.terrains for r in range(cfg.repeats)]
+    return groups, [t for t, _ in groups for _ in range(cfg.episodes)]
+
+
+def _columns(values: dict | None, block: slice) -> dict | None:
+    """The robots `block` of recorded (S, N) / (N,) arrays."""
+    if values is None:
+        return None
+    return {k: (v[:, block] if v.ndim == 2 else v[block]) for k, v in values.items()}
+
+
 def evaluate(cfg: EvalCfg, specs: list[MethodSpec], shared: dict, make_env: Callable[[], object],
              progress: bool = True) -> list[SettingResult]:
-    """Every setting of every method; `shared` maps roles to LoadedPolicy; `make_env()` builds the env."""
+    """Every setting of every method; `shared` maps roles to LoadedPolicy; `make_env()` builds the env
+    with `batch_size(cfg)` robots. Returns one result per (method, terrain, noise, level, repeat) in either
+    batch layout."""
     env = make_env()
+    if env.num_envs != batch_size(cfg):
+        raise ValueError(f"the evaluation env has {env.num_envs} robots, the protocol's batch {batch_size(cfg)} "
+                         f"(batch {cfg.batch!r}: vbcom.evaluation.runner.batch_size)")
     methods = [(spec, build_method(spec, shared, env.num_envs)) for spec in specs]
-    jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
     results = []
-    for spec, method, (terrain, noise, level, repeat) in tqdm(jobs, desc="evaluation", disable=not progress):
-        rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
-                          level if level is not None else 0.0, seed=cfg.seed * 1000 + repeat)
-        results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, rec.arrays(), rec.trace()))
+    if cfg.batch == "setting":
+        jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
+        for spec, method, (terrain, noise, level, repeat) in tqdm(jobs, desc="evaluation", disable=not progress):
+            rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
+                              level if level is not None else 0.0, seed=cfg.seed * 1000 + repeat)
+            results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, rec.arrays(),
+                                         rec.trace()))
+        return results
+    groups, per_robot = batch_terrains(cfg)
+    jobs = [(spec, m, n, lv) for spec, m in methods
+            for n, lv in dict.fromkeys((n, lv) for _, n, lv, _ in settings_of(cfg, spec, m.uses_heightmap))]
+    for spec, method, noise, level in tqdm(jobs, desc="evaluation", disable=not progress):
+        rec = run_setting(env, method, cfg, per_robot, noise if noise != "none" else "gaussian",
+                          level if level is not None else 0.0, seed=cfg.seed * 1000)
+        arrays, trace = rec.arrays(), rec.trace()
+        for g, (terrain, repeat) in enumerate(groups):
+            block = slice(g * cfg.episodes, (g + 1) * cfg.episodes)
+            results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat,
+                                         _columns(arrays, block), _columns(trace, block)))
     return results

@@ -1,8 +1,8 @@
 """A video of a few robots of one evaluation setting, side by side, each labelled with the policy acting
 (VB-Com: vision or blind at every step), so a user can see what the table says (`play.py --video`).
 
-One batch of the setting runs exactly as in `runner.run_setting` (same seed, terrain and noise); the
-first `robots` robots are rendered until each has ended its first episode (or the episode length).
+One batch of the setting runs as in the protocol's "setting" layout (`runner.run_setting`, seed * 1000,
+its terrain and noise); the first `robots` robots are rendered until each has ended its first episode (or the episode length).
 """
 from __future__ import annotations
 
