@@ -277,6 +277,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
             log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
             log["Parkour/success_rate"] = ep["success"].float().mean()
             log["Parkour/fall_rate"] = ep["fell"].float().mean()
+            # m/s, horizontal base speed over the episode: tells a robot that walks from one that stands
+            log["Parkour/mean_velocity"] = ep["mean_velocity"].float().mean()
             ended = self._episode_sum_rows.index_select(1, done_ids).mean(dim=1) / self.cfg.episode_length_s
             log.update(zip(self._episode_reward_keys, ended.unbind(0)))
             self.extras["episode_metrics"] = ep

@@ -197,6 +197,9 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     assert ep["goals_reached"].tolist() == [8] and float(ep["goals_fraction"][0]) == 1.0
     assert ep["reach_steps"].tolist() == [5]
     assert extras["log"]["Parkour/success_rate"] == 1.0 and extras["log"]["Parkour/goals_reached"] == 1.0
+    # the training curve's speed: a robot placed at rest that holds its pose barely moves in 0.1 s
+    assert float(extras["log"]["Parkour/mean_velocity"]) == float(ep["mean_velocity"].mean())
+    assert 0.0 <= float(extras["log"]["Parkour/mean_velocity"]) < 0.2
     assert env.successes == 1
     records = env.pop_episode_metrics()
     assert records["success"].tolist() == [True] and records["env_id"].tolist() == [0]
