@@ -64,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, help="episodes per setting (= num_envs of the batch)")
     p.add_argument("--max-episode-s", type=float, help="episode length override, s")
     p.add_argument("--seed", type=int)
+    p.add_argument("--threads", type=int, help="MuJoCo threads of the evaluation env (default: the protocol's "
+                   "physics_threads, else the checkpoint's env.sim.num_threads)")
     p.add_argument("--ablation", choices=["none", "alpha", "period"])
     p.add_argument("--variant", action="append", type=_variant, default=[],
                    help="period ablation: LABEL=VISION.pt,BLIND.pt (repeatable), e.g. RE(5)=v5.pt,b5.pt")
@@ -220,10 +222,12 @@ def main(argv=None) -> dict:
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
                  "repeats": args.repeats, "episodes": args.episodes, "seed": args.seed, "ablation": args.ablation,
-                 "late_obstacle_step": args.late_obstacle, "max_episode_s": args.max_episode_s}
+                 "late_obstacle_step": args.late_obstacle, "max_episode_s": args.max_episode_s,
+                 "physics_threads": args.threads}
     sources = {"methods": "--methods", "noises": "--noise", "levels": "--levels", "terrains": "--terrains",
                "repeats": "--repeats", "episodes": "--episodes", "seed": "--seed", "ablation": "--ablation",
-               "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s"}
+               "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s",
+               "physics_threads": "--threads"}
     cfg = load_eval_cfg(check_readable_file(args.cfg, "--cfg"), overrides, sources)
     if shipped and args.methods is None and not args.calibrate_guard:  # only the methods that are shipped
         from vbcom.evaluation.methods import ROLES as METHOD_ROLES

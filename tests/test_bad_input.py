@@ -207,6 +207,7 @@ def _play(ckpts, out, *extra):
     (["--repeats", "0"], ["--repeats", "repeats and episodes must be >= 1"]),
     (["--episodes", "0"], ["--episodes", "repeats and episodes must be >= 1"]),
     (["--max-episode-s", "-1"], ["--max-episode-s", "max_episode_s must be > 0 s, got -1.0"]),
+    (["--threads", "0"], ["--threads", "physics_threads must be >= 1, got 0"]),
     (["--late-obstacle", "-5"], ["--late-obstacle", "late_obstacle_step must be >= 1", "got -5"]),
     (["--late-obstacle", "0"], ["--late-obstacle", "late_obstacle_step must be >= 1", "got 0"]),
     (["--alpha", "nan"], ["--alpha nan", "finite number >= 0"]),

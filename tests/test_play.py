@@ -199,6 +199,19 @@ def test_evaluation_env_has_no_training_noise_on_the_proprioception():
     assert trained["observations"]["noise"]["enabled"] is True  # the checkpoint's configuration is left as it is
 
 
+def test_evaluation_physics_threads_replace_the_checkpoints_only_when_given():
+    from envs.config import EnvCfg
+    from robots.configclass import to_dict
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    trained = to_dict(EnvCfg())
+    trained["sim"]["num_threads"] = 1  # what a training run next to others chose
+    assert eval_env_cfg({"env": trained}, EvalCfg()).sim.num_threads == 1
+    assert eval_env_cfg({"env": trained}, EvalCfg(physics_threads=2)).sim.num_threads == 2
+    assert trained["sim"]["num_threads"] == 1
+
+
 def test_evaluation_runs_without_pushes_at_the_fixed_documented_command():
     # training pushes every 8 s and draws v_c from [0.5, 1.0]; the evaluation env does neither
     from envs.config import EnvCfg

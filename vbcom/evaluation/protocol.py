@@ -54,6 +54,9 @@ class EvalCfg:
     late_obstacle_distance: float = 1.0  # m ahead along the heading
     late_obstacle_size: list[float] = field(default_factory=lambda: [0.3, 0.6, 1.6])  # m (x, y, z) full size
     trace_steps: int = 150  # steps of G_v / G_b / phase kept for the returns figure (150 = 3 s)
+    # MuJoCo threads of the evaluation env; null = the checkpoint's env.sim.num_threads (a training run's
+    # choice, often 1 next to other runs): the batched layout's 90 robots use 2 cores well
+    physics_threads: Optional[int] = None
 
     def __post_init__(self) -> None:
         for m in self.methods:
@@ -84,6 +87,9 @@ class EvalCfg:
             raise ValueError(f"late_obstacle_distance must be > 0 m, got {self.late_obstacle_distance}")
         if self.max_episode_s is not None and not self.max_episode_s > 0:
             raise ValueError(f"max_episode_s must be > 0 s, got {self.max_episode_s}")
+        if self.physics_threads is not None and self.physics_threads < 1:
+            raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}; leave it out (null) for "
+                             "the checkpoint's env.sim.num_threads")
         if self.trace_steps < 1:
             raise ValueError(f"trace_steps must be >= 1, got {self.trace_steps}")
 

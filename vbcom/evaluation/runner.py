@@ -49,6 +49,8 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     groups = env.setdefault("observations", {}).setdefault("actor_groups", ["proprio", "heightmap"])
     if "heightmap" not in groups:
         env["observations"]["actor_groups"] = list(groups) + ["heightmap"]
+    if eval_cfg.physics_threads is not None:
+        env["sim"] = {**env.get("sim", {}), "num_threads": int(eval_cfg.physics_threads)}
     if eval_cfg.max_episode_s is not None:  # a fixed length: no stretching to the command
         env["episode_length_s"] = float(eval_cfg.max_episode_s)
         env["commands"]["episode_time_slack"] = 0.0
