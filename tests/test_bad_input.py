@@ -51,13 +51,17 @@ def ckpts(tmp_path_factory):
              "h1_vision": _tiny_checkpoint("h1", "vision", out / "h1_vision.pt", 2)}
     whole = found["g1_vision"].read_bytes()
     (out / "truncated.pt").write_bytes(whole[: len(whole) // 2])
-    (out / "garbage.pt").write_bytes(os.urandom(2048))
+    # not random: a first byte 0x80 (a pickle PROTO opcode, 1 in 256 random files) made torch print a
+    # warning line before our error
+    (out / "garbage.pt").write_bytes(b"\x80\x65" + bytes(range(256)) * 8)
+    (out / "noise.pt").write_bytes(b"VB-Com? no." * 200)
     (out / "empty.pt").write_bytes(b"")
     torch.save({"weights": torch.zeros(3)}, out / "foreign.pt")  # a torch file, not ours
     torch.save(torch.zeros(3), out / "tensor.pt")
     with open(out / "code.pt", "wb") as f:  # a pickle that would run code when loaded with weights_only=False
         pickle.dump(_Boom(), f)
-    found.update({k: out / f"{k}.pt" for k in ("truncated", "garbage", "empty", "foreign", "tensor", "code")})
+    found.update({k: out / f"{k}.pt" for k in ("truncated", "garbage", "noise", "empty", "foreign", "tensor",
+                                                "code")})
     found["missing"] = out / "missing.pt"
     found["dir"] = out
     return found
@@ -115,7 +119,8 @@ def test_train_bad_input_is_one_line_before_any_work(tmp_path, capsys, extra, fr
     assert not (tmp_path / "run").exists()  # no run folder left behind
 
 
-@pytest.mark.parametrize("which", ["missing", "truncated", "garbage", "empty", "foreign", "tensor", "code", "dir"])
+@pytest.mark.parametrize("which", ["missing", "truncated", "garbage", "noise", "empty", "foreign", "tensor", "code",
+                                   "dir"])
 def test_resume_from_a_file_that_is_no_checkpoint(tmp_path, capsys, ckpts, which):
     code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--resume", str(ckpts[which])], capsys)
     expected = "checkpoint not found" if which in ("missing", "dir") else "not a VB-Com checkpoint or truncated"
@@ -290,6 +295,7 @@ def test_real_command_lines(tmp_path, ckpts):
         (["train.py", "--robot", "g1", "--policy", "vision", "--seed", "-1"], "--seed"),
         (["train.py", *TRAIN, "--run-dir", str(tmp_path / "r"), "--set", "train.algorithm.gamma=1.5"], "gamma"),
         (["play.py", "--vision", str(ckpts["garbage"]), "--out", str(tmp_path / "o")], "not a VB-Com checkpoint"),
+        (["play.py", "--vision", str(ckpts["code"]), "--out", str(tmp_path / "o")], "not a VB-Com checkpoint"),
         (["play.py", "--vision", str(ckpts["g1_vision"]), "--levels", "1.5", "--out", str(tmp_path / "o")], "--levels"),
     ]
     for argv, fragment in cases:

@@ -16,6 +16,7 @@ Its meta may also carry `guard` (the calibrated joint-speed guard, which VBComPo
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,7 +75,11 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
     if not path.is_file():
         raise NotACheckpointError(f"checkpoint not found: {path}" + (" (a directory)" if path.is_dir() else ""))
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():
+            # torch warns before it refuses a pickle of another protocol (any garbage starting with 0x80): the
+            # error below is the one line a user gets for a file that is not ours
+            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
+            ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # truncated zip, garbage, a pickle with code in it: all "not ours"
         raise NotACheckpointError(f"not a VB-Com checkpoint or truncated: {path} ({type(err).__name__})") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
