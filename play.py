@@ -178,16 +178,14 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
     from tqdm import tqdm
 
     from vbcom.evaluation.methods import MethodSpec, build_method
-    from vbcom.evaluation.runner import batch_size, batch_terrains, reseed
+    from vbcom.evaluation.runner import batch_size, reseed, terrain_batches
 
     make_env, _ = _env_factory(shared, [], cfg, batch_size(cfg))
     env = make_env()
     method = build_method(MethodSpec("vision"), shared, env.num_envs)
     speeds = []
     # the protocol's layout (EvalCfg.batch): every terrain x repeat in one batch, or one batch each
-    runs = ([(batch_terrains(cfg)[1], cfg.seed * 1000)] if cfg.batch == "terrains_repeats" else
-            [(t, cfg.seed * 1000 + r) for t in cfg.terrains for r in range(cfg.repeats)])
-    for terrain, seed in tqdm(runs, desc="calibrating guard", disable=not progress):
+    for terrain, seed in tqdm(terrain_batches(cfg), desc="calibrating guard", disable=not progress):
         env.perception.set_noise("gaussian", 0.0)
         reseed(env, seed)
         env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain)

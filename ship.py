@@ -11,8 +11,8 @@ the --logs folders, one per session of a resumed run). A shipped vision policy g
 calibrated first (`play.py --calibrate-guard`, protocol --guard-cfg) and stored in its meta, unless
 --no-guard. Then <out>/../README.md is rewritten from the cards of every shipped checkpoint. --machine
 names the machine that trained (default: this one's CPU model); --history adds what the configuration
-cannot say (a setting changed mid-run, e.g. --action-std on a resume) as a row of the role's card. Every input is checked before any file is
-written; a bad one ends with one line `ship.py: error: ...` and exit status 2.
+cannot say (a setting changed mid-run, e.g. --action-std on a resume) as a row of the role's card.
+Every input is checked before any file is written; a bad one ends with one line `ship.py: error: ...` and exit status 2.
 """
 from __future__ import annotations
 

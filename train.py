@@ -14,8 +14,9 @@ traceback). `--max-iterations` counts iterations of this call (a resumed run con
 count from the checkpoint). `--init-from` starts a new run (iteration 0, fresh optimisers) from another
 run's weights, of the same policy type or of one with the same observations: the Noisy Perceptive
 baseline fine-tuned from the vision policy (`--policy noisy --init-from runs/g1_vision/model_N.pt`)
-learns the noise curriculum without first relearning to walk. Multi-process: `torchrun --nproc_per_node K train.py ...`
-(gloo on CPU, nccl with --device cuda); every process owns its own batch of --num-envs robots.
+learns the noise curriculum without first relearning to walk. `--action-std` restarts the action noise
+of a resumed or initialised run. Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU,
+nccl with --device cuda); every process owns its own batch of --num-envs robots.
 """
 from __future__ import annotations
 
@@ -142,18 +143,15 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     if args.resume and args.init_from:
         raise ValueError("--resume and --init-from exclude each other: --resume continues a run (its iteration "
                          "count and optimisers), --init-from starts a new one from another run's weights")
-    if args.init_from:
-        from vbcom.checkpoint import check_init_source, check_networks, load_checkpoint
+    given = args.resume or args.init_from
+    if given:
+        from vbcom.checkpoint import check_init_source, check_kind, check_networks, load_checkpoint
 
-        source = load_checkpoint(args.init_from)
-        check_init_source(source, exp.run.robot, exp.policy.type, args.init_from)
-        check_networks(source, resolved["policy"], args.init_from)
-    if args.resume:
-        from vbcom.checkpoint import check_kind, check_networks, load_checkpoint
-
-        resume = load_checkpoint(args.resume)
-        check_kind(resume, exp.run.robot, exp.policy.type, args.resume)
-        check_networks(resume, resolved["policy"], args.resume)
+        ckpt = load_checkpoint(given)
+        # --resume: the same robot and policy type; --init-from: also a type with the same observations
+        (check_kind if args.resume else check_init_source)(ckpt, exp.run.robot, exp.policy.type, given)
+        check_networks(ckpt, resolved["policy"], given)
+        resume = ckpt if args.resume else None
     resolved["run"]["run_dir"] = str(run_dir)
     return resolved, exp, run_dir, resume
 

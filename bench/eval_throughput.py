@@ -54,7 +54,7 @@ def main(argv=None) -> None:
     base = dict(methods=args.methods.split(","), noises=args.noise.split(","),
                 levels=[float(x) for x in args.levels.split(",")], terrains=args.terrains.split(","),
                 repeats=args.repeats, episodes=args.episodes, max_episode_s=args.max_episode_s,
-                terrain_level=args.terrain_level)
+                terrain_level=args.terrain_level, physics_threads=args.threads)
     layouts = {name: EvalCfg(batch=name, **base) for name in ("setting", "terrains_repeats")}
     specs = play.method_specs(layouts["setting"], argparse.Namespace(variant=[], alpha=None, no_threshold=False,
                                                                      max_joint_speed=None))
@@ -65,8 +65,7 @@ def main(argv=None) -> None:
           f"TL {args.terrain_level:g}")
     envs, times, settings = {}, {name: [] for name in layouts}, 0
     for name, cfg in layouts.items():
-        make_env, env_cfg = play._env_factory(shared, specs, cfg, batch_size(cfg))
-        env_cfg.sim.num_threads = args.threads
+        make_env, _ = play._env_factory(shared, specs, cfg, batch_size(cfg))
         envs[name] = make_env()
     for _ in range(args.rounds):
         for name, cfg in layouts.items():

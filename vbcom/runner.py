@@ -25,7 +25,8 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
-from vbcom.checkpoint import check_compatible, check_init_source, has_optimizers, load_checkpoint, make_meta, save_checkpoint
+from vbcom.checkpoint import (check_compatible, check_init_source, has_optimizers, load_checkpoint, make_meta,
+                              save_checkpoint)
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
@@ -190,11 +191,16 @@ class VBComRunner(OnPolicyRunner):
             load_cfg = {"actor": True, "critic": True, "optimizer": False, "iteration": True, "rnd": False}
         if self.alg.load(ckpt, load_cfg, strict):
             self.current_learning_iteration = int(ckpt["iter"])
-        if slim and "learning_rate" in ckpt:  # fresh Adam moments, but the schedule's step size carries on
+        if slim:  # fresh Adam moments, but the schedule's step size carries on
+            self._carry_learning_rate(ckpt)
+        return ckpt.get("infos")
+
+    def _carry_learning_rate(self, ckpt: dict) -> None:
+        """The adaptive schedule's step size of `ckpt` (if it has one) into PPO's fresh optimiser."""
+        if "learning_rate" in ckpt:
             self.alg.learning_rate = float(ckpt["learning_rate"])
             for group in self.alg.optimizer.param_groups:
                 group["lr"] = self.alg.learning_rate
-        return ckpt.get("infos")
 
     def init_from(self, path: str | Path, map_location: str | None = None) -> dict:
         """Start from another run's weights (train.py --init-from): actor with its velocity estimator,
@@ -207,10 +213,7 @@ class VBComRunner(OnPolicyRunner):
         check_compatible(ckpt, self.meta, path, keys=("robot",))
         self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": False, "iteration": False, "rnd": False},
                       True)
-        if "learning_rate" in ckpt:
-            self.alg.learning_rate = float(ckpt["learning_rate"])
-            for group in self.alg.optimizer.param_groups:
-                group["lr"] = self.alg.learning_rate
+        self._carry_learning_rate(ckpt)
         source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
         self.meta["init_from"] = {"path": str(path), "policy_type": ckpt["meta"]["policy_type"],
                                   "iterations": int(ckpt["iter"]), **({"from": source} if source else {})}

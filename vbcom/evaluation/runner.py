@@ -135,6 +135,13 @@ def batch_terrains(cfg: EvalCfg) -> tuple[list[tuple[str, int]], list[str]]:
     return groups, [t for t, _ in groups for _ in range(cfg.episodes)]
 
 
+def terrain_batches(cfg: EvalCfg) -> list[tuple[str | list[str], int]]:
+    """(terrain type, or one per robot; env seed) of the batches that cover every terrain x repeat once."""
+    if cfg.batch == "terrains_repeats":
+        return [(batch_terrains(cfg)[1], cfg.seed * 1000)]
+    return [(t, cfg.seed * 1000 + r) for t in cfg.terrains for r in range(cfg.repeats)]
+
+
 def _columns(values: dict | None, block: slice) -> dict | None:
     """The robots `block` of recorded (S, N) / (N,) arrays."""
     if values is None:

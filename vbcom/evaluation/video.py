@@ -2,7 +2,8 @@
 (VB-Com: vision or blind at every step), so a user can see what the table says (`play.py --video`).
 
 One batch of the setting runs as in the protocol's "setting" layout (`runner.run_setting`, seed * 1000,
-its terrain and noise); the first `robots` robots are rendered until each has ended its first episode (or the episode length).
+its terrain and noise); the first `robots` robots are rendered until each has ended its first episode
+(or the episode length).
 """
 from __future__ import annotations
 
