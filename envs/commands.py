@@ -16,9 +16,11 @@ distance walked with the commanded distance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
+
+from envs.command_curriculum import CommandCurriculum, CommandCurriculumCfg
 
 
 @dataclass
@@ -40,6 +42,8 @@ class CommandsCfg:
     # Each episode lasts at least slack * course length / v_c (+ the hold times): time to reach every goal
     # at the commanded speed with 25 % to spare (turns, obstacles). 0 = every episode lasts episode_length_s.
     episode_time_slack: float = 1.25
+    # Speed-command curriculum (envs/command_curriculum.py): off by default, v_c ~ U(lin_vel_range).
+    curriculum: CommandCurriculumCfg = field(default_factory=CommandCurriculumCfg)
 
     def __post_init__(self) -> None:
         lo, hi = self.lin_vel_range
@@ -52,6 +56,9 @@ class CommandsCfg:
             raise ValueError(f"commands.lin_vel_range low end must be > 0 when episode_time_slack > 0 "
                              f"(v_c = 0 never reaches a goal), got {self.lin_vel_range}; set a positive low "
                              f"end or episode_time_slack: 0")
+        if self.curriculum.enabled and self.episode_time_slack > 0.0 and self.curriculum.start_range[0] <= 0.0:
+            raise ValueError(f"commands.curriculum.start_range low end must be > 0 when episode_time_slack > 0 "
+                             f"(v_c = 0 never reaches a goal), got {self.curriculum.start_range}")
         if self.yaw_rate_range[0] > self.yaw_rate_range[1]:
             raise ValueError(f"commands.yaw_rate_range must be (low, high), got {self.yaw_rate_range}")
         if self.goal_radius <= 0.0:
@@ -97,6 +104,18 @@ class GoalCommands:
         self._steps_since_resample = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         # distance along the course from the start to each goal (spawn -> g0 -> g1 ...), m
         self.course_dist = torch.zeros(num_envs, num_goals, device=self.device)
+        # the speed-command curriculum, or None: v_c ~ U(cfg.lin_vel_range)
+        self.curriculum = CommandCurriculum(cfg.curriculum, cfg.lin_vel_range, dt) if cfg.curriculum.enabled else None
+
+    @property
+    def speed_range(self) -> tuple[float, float]:
+        """The v_c range drawn from now: the curriculum's, or lin_vel_range."""
+        return self.curriculum.range if self.curriculum is not None else tuple(self.cfg.lin_vel_range)
+
+    @property
+    def lowest_speed(self) -> float:
+        """The slowest v_c this env can ever draw (sets the longest episode)."""
+        return self.curriculum.lowest if self.curriculum is not None else float(self.cfg.lin_vel_range[0])
 
     # ------------------------------------------------------------------ reset
     def reset(self, env_ids: torch.Tensor, goals_xy: torch.Tensor, start_xy: torch.Tensor | None = None) -> None:
@@ -118,7 +137,7 @@ class GoalCommands:
         """(n,) the lowest v_c robots `env_ids` can get this episode: their own, or with resampling the
         range's low end (a later draw may be slower)."""
         if self.resample_steps:
-            return torch.full((len(env_ids),), float(self.cfg.lin_vel_range[0]), device=self.device)
+            return torch.full((len(env_ids),), float(self.speed_range[0]), device=self.device)
         return self.lin_vel[env_ids]
 
     def episode_steps(self, env_ids: torch.Tensor, min_steps: int) -> torch.Tensor:
@@ -147,7 +166,7 @@ class GoalCommands:
         return torch.where(allowed > 0, done, torch.full_like(done, float("nan")))
 
     def _sample_speed(self, n: int) -> torch.Tensor:
-        lo, hi = self.cfg.lin_vel_range
+        lo, hi = self.speed_range
         u = torch.rand(n, generator=self.generator, device=self.device)
         return lo + (hi - lo) * u
 

@@ -128,6 +128,13 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         # --- components
         self.commands = GoalCommands(cfg.commands, self.num_envs, cfg.terrain.num_goals, self.dt, dev, self.generator)
         self.reward_computer = RewardComputer(robot.reward_weights, self.dt, cfg.rewards)
+        # row of the goal-velocity term in the episode sums: the tracking the command curriculum judges
+        names = self.reward_computer.names
+        self._tracking_row = names.index("tracking_goal_vel") if "tracking_goal_vel" in names else None
+        if self.commands.curriculum is not None and self._tracking_row is None:
+            raise ValueError("commands.curriculum judges the goal-velocity tracking, but the robot's reward_weights "
+                             "give tracking_goal_vel weight 0; give it a weight or set commands.curriculum.enabled: "
+                             "false")
         self.air_time = FeetAirTime(self.num_envs, self.dt, dev)
         self.obs_builder = ObservationBuilder(cfg.observations, self.num_envs, self.num_actions,
                                               self.actor_scanner.num_points, self.critic_scanner.num_points,
@@ -147,6 +154,7 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         self._episode_sum_rows = torch.zeros(len(self.reward_computer.names), n, device=dev)
         self.episode_sums = dict(zip(self.reward_computer.names, self._episode_sum_rows.unbind(0)))
         self._episode_reward_keys = [f"Episode_Reward/{name}" for name in self.reward_computer.names]
+        self._no_tracking = torch.zeros(0, device=dev)
         self.terrain_rows, self.terrain_cols = initial_tiles(n, cfg.terrain, self.generator, dev)
         self.terrain_levels_table = torch.tensor(self.terrain.levels, dtype=torch.float32, device=dev)
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
@@ -282,6 +290,12 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
             ended = self._episode_sum_rows.index_select(1, done_ids).mean(dim=1) / self.cfg.episode_length_s
             log.update(zip(self._episode_reward_keys, ended.unbind(0)))
             self.extras["episode_metrics"] = ep
+            if self._tracking_row is not None:
+                tracking = self._episode_tracking(done_ids, ep["episode_steps"])
+                log["Parkour/goal_vel_tracking"] = tracking.mean()
+        if self.commands.curriculum is not None:
+            self.commands.curriculum.step(tracking if len(done_ids) > 0 else self._no_tracking)
+            log["Parkour/command_lin_vel_max"] = torch.tensor(self.commands.speed_range[1])
         log["Parkour/sim_failures"] = torch.tensor(float(self.sim_failures))
         self.extras["log"] = log
 
@@ -293,6 +307,23 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         # update() above already computed c_t from these poses; only resets change them
         self.obs_buf = self._observations(done_ids, commands_current=len(done_ids) == 0)
         return self.obs_buf, self.rew_buf, dones.to(torch.long), self.extras
+
+    def _episode_tracking(self, ids: torch.Tensor, steps: torch.Tensor) -> torch.Tensor:
+        """(k,) episode mean of min(<d, v>, v_c) / v_c of the robots `ids` whose episodes just ended."""
+        scale = self.reward_computer.scales["tracking_goal_vel"]
+        return self._episode_sum_rows[self._tracking_row, ids] / (scale * steps.float().clamp_min(1.0))
+
+    def curriculum_state(self) -> dict:
+        """What checkpoints carry of the env's learning progress (the command curriculum's)."""
+        c = self.commands.curriculum
+        return {"command_curriculum": c.state_dict()} if c is not None else {}
+
+    def load_curriculum_state(self, state: dict) -> None:
+        """Restore `curriculum_state()` (a resumed run). A run resumed with the curriculum switched off
+        ignores the saved progress; one switched on without a saved progress starts at 0."""
+        c = self.commands.curriculum
+        if "command_curriculum" in state and c is not None:
+            c.load_state_dict(state["command_curriculum"])
 
     # ------------------------------------------------------------------ observations
     def _observations(self, reset_ids: torch.Tensor, commands_current: bool = False) -> TensorDict:

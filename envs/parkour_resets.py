@@ -51,7 +51,7 @@ class ResetsMixin:
         start = self.spawn_table[..., :2].reshape(-1, 1, 2)
         goals = self.goals_table.reshape(-1, self.goals_table.shape[-2], 2)
         length = torch.linalg.vector_norm(torch.diff(torch.cat([start, goals], dim=1), dim=1), dim=-1).sum(1).max()
-        walk_steps = math.ceil(c.episode_time_slack * float(length) / c.lin_vel_range[0] / self.dt - 1e-6)
+        walk_steps = math.ceil(c.episode_time_slack * float(length) / self.commands.lowest_speed / self.dt - 1e-6)
         return max(self._min_episode_steps, walk_steps + self.commands.hold_steps * self.commands.num_goals)
 
     def reset_idx(self, env_ids) -> None:

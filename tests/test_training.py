@@ -98,6 +98,26 @@ def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
     assert steps and all(step == 3 * 2 * 2 for step in steps)
 
 
+def test_resume_restores_the_command_curriculum_progress(tmp_path):
+    on = ["env.commands.curriculum.enabled=true"]
+    first = make_runner(log_dir=tmp_path / "a", extra=on)
+    first.env.commands.curriculum.load_state_dict({"progress": 0.3, "advances": 3})
+    first.train_cfg.save_interval = 1  # the interval save (inside learn) and the final one carry it
+    first.learn(2)
+    assert load_checkpoint(first.last_checkpoint().with_name("model_1.pt"))["infos"]["env_curriculum"]
+    ckpt = first.last_checkpoint()
+    assert load_checkpoint(ckpt)["infos"]["env_curriculum"]["command_curriculum"]["advances"] == 3
+    resumed = make_runner(log_dir=tmp_path / "b", seed=1, extra=on)
+    assert resumed.env.commands.curriculum.progress == 0.0
+    resumed.load(ckpt)
+    assert resumed.env.commands.curriculum.progress == pytest.approx(0.3)
+    assert resumed.env.commands.speed_range == pytest.approx((0.2 + 0.3 * 0.3, 0.5 + 0.3 * 0.5))
+    # switched off on resume: the saved progress is ignored and v_c ~ U(lin_vel_range)
+    off = make_runner(log_dir=tmp_path / "c", seed=1)
+    off.load(ckpt)
+    assert off.env.commands.curriculum is None and off.env.commands.speed_range == (0.5, 1.0)
+
+
 def test_checkpoints_every_save_interval_named_by_completed_iterations(tmp_path):
     """5 iterations at save_interval 2: after 2 and 4 completed iterations, and the final one; no model_0."""
     runner = make_runner(log_dir=tmp_path, extra=["train.save_interval=2"])

@@ -100,7 +100,7 @@ class VBComRunner(OnPolicyRunner):
         if done % self.train_cfg.save_interval == 0 and self._saved_at != done:
             self._saved_at = done
             path = Path(lg.log_dir) / f"model_{done}.pt"
-            save_checkpoint(path, self.alg.save(), self.resolved, self.meta, done, None)
+            save_checkpoint(path, self.alg.save(), self.resolved, self.meta, done, self._infos())
             lg.save_model(str(path), done)
         if full:
             print(block.getvalue(), end="", flush=True)
@@ -176,14 +176,21 @@ class VBComRunner(OnPolicyRunner):
                 return  # rsl-rl's own interval save (index-based), or the end already saved
             path = path.with_name(f"model_{done}.pt")
             self._saved_at = done
-        save_checkpoint(path, self.alg.save(), self.resolved, self.meta, self.iterations_done, infos)
+        save_checkpoint(path, self.alg.save(), self.resolved, self.meta, self.iterations_done, self._infos(infos))
         self.logger.save_model(str(path), self.iterations_done)
+
+    def _infos(self, infos: dict | None = None) -> dict | None:
+        """rsl-rl's `infos` of a checkpoint plus the env's learning progress (the command curriculum's),
+        which load() restores."""
+        state = getattr(self.env, "curriculum_state", dict)()
+        return {**(infos or {}), "env_curriculum": state} if state else infos
 
     def load(self, path: str | Path, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict | None:
         """Resume: models, normalisers, all optimisers and the iteration count; refuses a mismatched checkpoint.
         A slim checkpoint (no optimiser states, vbcom.shipping) resumes models, normalisers, the iteration
-        count and the adaptive learning rate with fresh optimisers."""
+        count and the adaptive learning rate with fresh optimisers. The env's curriculum state saved with it
+        (the command curriculum's progress) is restored."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_compatible(ckpt, self.meta, path)
         slim = not has_optimizers(ckpt)
@@ -193,6 +200,9 @@ class VBComRunner(OnPolicyRunner):
             self.current_learning_iteration = int(ckpt["iter"])
         if slim:  # fresh Adam moments, but the schedule's step size carries on
             self._carry_learning_rate(ckpt)
+        infos = ckpt.get("infos") or {}
+        if "env_curriculum" in infos and hasattr(self.env, "load_curriculum_state"):
+            self.env.load_curriculum_state(infos["env_curriculum"])
         return ckpt.get("infos")
 
     def _carry_learning_rate(self, ckpt: dict) -> None:

@@ -39,6 +39,19 @@ commands:
   # 0.5 m/s: 40.8 s; at 1 m/s: 20.8 s). Time-outs are bootstrapped, so the longer episodes do not change
   # the value scale. The curriculum compares goals reached with the goals this time allowed. 0: fixed length.
   episode_time_slack: 1.25
+  # Speed-command curriculum (envs/command_curriculum.py, legged_gym's commands.curriculum): v_c is drawn
+  # from start_range at first and the range moves step x the way to lin_vel_range each window_s of
+  # simulated time in which the ended episodes tracked the goal velocity (episode mean of
+  # min(<d, v>, v_c) / v_c) at >= threshold; it never moves back, and checkpoints carry its progress.
+  # Off by default (the paper trains on one range); the shipped G1 policies train with it on from
+  # iteration 2,500 (checkpoints/README.md): a standing policy earns 2-5x more goal-velocity reward for
+  # the same shuffle at slow commands. The longest episode follows the slowest command of either range.
+  curriculum:
+    enabled: false
+    start_range: [0.2, 0.5]   # m/s at progress 0
+    threshold: 0.5            # tracking at which the range moves on (legged_gym widens at 0.8 of the maximum)
+    step: 0.1                 # 10 moves from start_range to lin_vel_range
+    window_s: 20.0            # s of simulated time per judgement (about one episode, as legged_gym)
 
 observations:
   history_length: 10        # H frames of proprio_history, oldest first, newest last (SPEC default)

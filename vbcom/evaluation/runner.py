@@ -28,8 +28,8 @@ from vbcom.evaluation.report import SettingResult
 
 
 def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
-    """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum,
-    no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the
+    """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum
+    (terrain or command), no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the
     only deficiency evaluated is the perception noise of the setting), the actor heightmap on (the
     composite needs it), the protocol's episode length, one fixed speed command (`command_lin_vel`) and
     no pushes (the paper's tables are read without external disturbances).
@@ -40,7 +40,8 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     env = copy.deepcopy(train_cfg["env"])
     env["domain_rand"] = {**env.get("domain_rand", {}), "push_robots": False}
     env["commands"] = {**env.get("commands", {}),
-                       "lin_vel_range": [float(eval_cfg.command_lin_vel)] * 2, "resampling_time_s": 0.0}
+                       "lin_vel_range": [float(eval_cfg.command_lin_vel)] * 2, "resampling_time_s": 0.0,
+                       "curriculum": {**env.get("commands", {}).get("curriculum", {}), "enabled": False}}
     env["perception"] = {**env.get("perception", {}), "mode": "eval", "eval_noise": "gaussian", "eval_level": 0.0}
     observations = env.setdefault("observations", {})
     observations["noise"] = {**observations.get("noise", {}), "enabled": False}
