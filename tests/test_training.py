@@ -98,12 +98,15 @@ def test_resume_continues_iteration_count_and_optimizer_state(tmp_path):
     assert steps and all(step == 3 * 2 * 2 for step in steps)
 
 
-def test_resume_restores_the_command_curriculum_progress(tmp_path):
+def test_resume_restores_the_command_curriculum_progress(tmp_path, capsys):
     on = ["env.commands.curriculum.enabled=true"]
     first = make_runner(log_dir=tmp_path / "a", extra=on)
     first.env.commands.curriculum.load_state_dict({"progress": 0.3, "advances": 3})
     first.train_cfg.save_interval = 1  # the interval save (inside learn) and the final one carry it
     first.learn(2)
+    # the console's compact line shows the top command: 0.5 + 0.3 x (1.0 - 0.5)
+    compact = [line for line in capsys.readouterr().out.splitlines() if line.startswith("it ")]
+    assert compact and "v_c <= 0.65" in compact[0]
     assert load_checkpoint(first.last_checkpoint().with_name("model_1.pt"))["infos"]["env_curriculum"]
     ckpt = first.last_checkpoint()
     assert load_checkpoint(ckpt)["infos"]["env_curriculum"]["command_curriculum"]["advances"] == 3

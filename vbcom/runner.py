@@ -87,8 +87,8 @@ class VBComRunner(OnPolicyRunner):
         """rsl-rl's Logger writes TensorBoard as before; the console gets one compact line per iteration
         and rsl-rl's full block only every `full_log_every` iterations, the last one, or with `verbose`."""
         lg = self.logger
-        goals = [float(torch.as_tensor(ep[k], dtype=torch.float32).mean()) for ep in lg.ep_extras for k in ep if k.endswith("goals_reached")]
-        level = [float(torch.as_tensor(ep[k], dtype=torch.float32).mean()) for ep in lg.ep_extras for k in ep if k.endswith("terrain_level")]
+        goals, level, v_max = (self._logged(lg.ep_extras, k) for k in ("goals_reached", "terrain_level",
+                                                                        "command_lin_vel_max"))
         done = it + 1
         full = self.verbose or done % self.full_log_every == 0 or done == total_it
         block = io.StringIO()
@@ -113,8 +113,16 @@ class VBComRunner(OnPolicyRunner):
             fields.append(f"terrain {statistics.mean(level):.2f}")
         if goals:
             fields.append(f"goals {100 * statistics.mean(goals):.0f} %")
+        if v_max:  # the speed-command curriculum's top command
+            fields.append(f"v_c <= {v_max[-1]:.2f}")
         fields += [f"{kw['collect_time'] + kw['learn_time']:.1f} s/it", f"ETA {datetime.timedelta(seconds=int(eta))}"]
         print("  ".join(fields), flush=True)
+
+    @staticmethod
+    def _logged(ep_extras: list[dict], suffix: str) -> list[float]:
+        """The iteration's values of the env log key ending in `suffix` (one per logged env step)."""
+        return [float(torch.as_tensor(ep[k], dtype=torch.float32).mean()) for ep in ep_extras for k in ep
+                if k.endswith(suffix)]
 
     def _log_update_threads(self, it: int) -> None:
         """Perf/update_threads every iteration, each probe's seconds per update (Perf/update_time_<n>_threads),
