@@ -157,6 +157,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         self._no_tracking = torch.zeros(0, device=dev)
         self.terrain_rows, self.terrain_cols = initial_tiles(n, cfg.terrain, self.generator, dev)
         self.terrain_levels_table = torch.tensor(self.terrain.levels, dtype=torch.float32, device=dev)
+        self._col_type_names = list(dict.fromkeys(self.terrain.col_types))  # the grid's types, column order
+        self._col_type_ids = torch.tensor([self._col_type_names.index(k) for k in self.terrain.col_types], device=dev)
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
         self.spawn_table = torch.tensor(self.terrain.spawn_points, dtype=torch.float32, device=dev)
         self.floor_z = torch.zeros(n, device=dev)
@@ -282,6 +284,12 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                 terrain_level=self.terrain_levels[done_ids])
             self.successes += int(success.sum())
             log["Parkour/goals_reached"] = ep["goals_fraction"].mean()
+            # per terrain type (of the episodes of that type that ended): which challenge holds robots back
+            ended_type = self._col_type_ids[self.terrain_cols[done_ids]]
+            for t, name in enumerate(self._col_type_names):
+                of_type = ended_type == t
+                if bool(of_type.any()):
+                    log[f"Parkour/goals_reached_{name}"] = ep["goals_fraction"][of_type].mean()
             log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
             log["Parkour/success_rate"] = ep["success"].float().mean()
             log["Parkour/fall_rate"] = ep["fell"].float().mean()

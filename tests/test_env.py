@@ -197,6 +197,9 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     assert ep["goals_reached"].tolist() == [8] and float(ep["goals_fraction"][0]) == 1.0
     assert ep["reach_steps"].tolist() == [5]
     assert extras["log"]["Parkour/success_rate"] == 1.0 and extras["log"]["Parkour/goals_reached"] == 1.0
+    # per terrain type: only the type of the episode that ended (a flat course) is logged
+    assert float(extras["log"]["Parkour/goals_reached_flat"]) == 1.0
+    assert not any(k in extras["log"] for k in ("Parkour/goals_reached_gap", "Parkour/goals_reached_hurdle"))
     # the training curve's speed: a robot placed at rest that holds its pose barely moves in 0.1 s
     assert float(extras["log"]["Parkour/mean_velocity"]) == float(ep["mean_velocity"].mean())
     assert 0.0 <= float(extras["log"]["Parkour/mean_velocity"]) < 0.2
