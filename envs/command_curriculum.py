@@ -9,7 +9,8 @@ policies"): v_c in [0.2, 0.5] raised the mean speed from 0.215 to 0.291 m/s and 
 
 How: v_c is drawn from a range that moves from `start_range` to the configured `lin_vel_range` in steps of
 `step` (a fraction of the way). Every `window_s` of simulated time the episodes that ended in the window
-are judged on their goal-velocity tracking, the episode mean of min(<d, v>, v_c) / v_c (1 = the
+(on flat courses, `judge_on: flat`: on a gap or hurdle the terrain, not the speed, limits the progress
+while the robot cannot cross it yet) are judged on their goal-velocity tracking, the episode mean of min(<d, v>, v_c) / v_c (1 = the
 commanded progress on every step); at or above `threshold` the range moves one step on. It never moves
 back (as legged_gym's). The progress is part of the env's curriculum state, which checkpoints carry, so a
 resumed run continues where it stopped.
@@ -20,6 +21,9 @@ import math
 from dataclasses import dataclass
 
 import torch
+
+
+JUDGE_ON = ("flat", "all")
 
 
 @dataclass
@@ -35,6 +39,9 @@ class CommandCurriculumCfg:
     step: float = 0.1
     # simulated seconds per judgement (legged_gym: one episode length)
     window_s: float = 20.0
+    # which ended episodes are judged: "flat" (those on flat courses, where only the gait limits the
+    # tracking; the terrain curriculum judges the challenges) or "all"
+    judge_on: str = "flat"
 
     def __post_init__(self) -> None:
         lo, hi = self.start_range
@@ -44,6 +51,8 @@ class CommandCurriculumCfg:
             raise ValueError(f"commands.curriculum.threshold must be in (0, 1], got {self.threshold}")
         if not 0.0 < self.step <= 1.0:
             raise ValueError(f"commands.curriculum.step must be in (0, 1], got {self.step}")
+        if self.judge_on not in JUDGE_ON:
+            raise ValueError(f"commands.curriculum.judge_on {self.judge_on!r} is not one of {list(JUDGE_ON)}")
         if not self.window_s > 0.0:
             raise ValueError(f"commands.curriculum.window_s must be > 0 s, got {self.window_s}")
 

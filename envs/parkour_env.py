@@ -159,6 +159,7 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         self.terrain_levels_table = torch.tensor(self.terrain.levels, dtype=torch.float32, device=dev)
         self._col_type_names = list(dict.fromkeys(self.terrain.col_types))  # the grid's types, column order
         self._col_type_ids = torch.tensor([self._col_type_names.index(k) for k in self.terrain.col_types], device=dev)
+        self._judged_cols = self._curriculum_columns()
         self.goals_table = torch.tensor(self.terrain.goals, dtype=torch.float32, device=dev)
         self.spawn_table = torch.tensor(self.terrain.spawn_points, dtype=torch.float32, device=dev)
         self.floor_z = torch.zeros(n, device=dev)
@@ -302,8 +303,11 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                 tracking = self._episode_tracking(done_ids, ep["episode_steps"])
                 log["Parkour/goal_vel_tracking"] = tracking.mean()
         if self.commands.curriculum is not None:
-            self.commands.curriculum.step(tracking if len(done_ids) > 0 else self._no_tracking)
+            judged = tracking[self._judged_cols[self.terrain_cols[done_ids]]] if len(done_ids) else self._no_tracking
+            self.commands.curriculum.step(judged)
             log["Parkour/command_lin_vel_max"] = torch.tensor(self.commands.speed_range[1])
+            if not math.isnan(self.commands.curriculum.last_tracking):  # the last judged window's mean
+                log["Parkour/command_curriculum_tracking"] = torch.tensor(self.commands.curriculum.last_tracking)
         log["Parkour/sim_failures"] = torch.tensor(float(self.sim_failures))
         self.extras["log"] = log
 
@@ -315,6 +319,18 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         # update() above already computed c_t from these poses; only resets change them
         self.obs_buf = self._observations(done_ids, commands_current=len(done_ids) == 0)
         return self.obs_buf, self.rew_buf, dones.to(torch.long), self.extras
+
+    def _curriculum_columns(self) -> torch.Tensor:
+        """(cols,) bool: the courses whose episodes the command curriculum judges (`judge_on`)."""
+        c = self.cfg.commands.curriculum
+        flat = torch.tensor([k == "flat" for k in self.terrain.col_types], device=self.device)
+        if not c.enabled or c.judge_on == "all":
+            return torch.ones_like(flat)
+        if not bool(flat.any()):
+            raise ValueError("commands.curriculum.judge_on: flat needs flat courses, but the terrain has none "
+                             f"(its types: {sorted(set(self.terrain.col_types))}); give terrain_proportions.flat a "
+                             "share or set judge_on: all")
+        return flat
 
     def _episode_tracking(self, ids: torch.Tensor, steps: torch.Tensor) -> torch.Tensor:
         """(k,) episode mean of min(<d, v>, v_c) / v_c of the robots `ids` whose episodes just ended."""

@@ -102,7 +102,7 @@ def env_cfg(**commands) -> EnvCfg:
 
 def test_env_judges_each_window_on_the_goal_velocity_tracking_of_its_episodes(g1):
     # fixed 5-step episodes and a 5-step window: every robot's episode ends on the window's last step
-    curr = CommandCurriculumCfg(enabled=True, start_range=(0.2, 0.5), window_s=0.1, threshold=0.5)
+    curr = CommandCurriculumCfg(enabled=True, start_range=(0.2, 0.5), window_s=0.1, threshold=0.5, judge_on="all")
     env = ParkourEnv(env_cfg(episode_time_slack=0.0, curriculum=curr), g1, num_envs=4, seed=0)
     assert env.max_episode_length == 5
     for _ in range(5):
@@ -118,6 +118,30 @@ def test_env_judges_each_window_on_the_goal_velocity_tracking_of_its_episodes(g1
     # robots that hold the default pose from rest do not make the commanded progress
     assert expected < 0.5 and curve.progress == 0.0
     assert float(log["Parkour/command_lin_vel_max"]) == pytest.approx(0.5)
+
+
+def test_judge_on_flat_judges_only_the_episodes_on_flat_courses(g1, monkeypatch):
+    curr = CommandCurriculumCfg(enabled=True, window_s=0.1, threshold=0.5)  # judge_on: flat (the default)
+    env = ParkourEnv(env_cfg(episode_time_slack=0.0, curriculum=curr), g1, num_envs=8, seed=0)
+    # known per-robot tracking: robot i tracked i / 10
+    monkeypatch.setattr(env, "_episode_tracking", lambda ids, steps: ids.float() / 10)
+    for _ in range(5):
+        _, _, dones, extras = env.step(torch.zeros(env.num_envs, env.num_actions))
+    assert dones.all()
+    types = [env.terrain.col_types[int(c)] for c in env.terrain_cols]
+    on_flat = [i for i, t in enumerate(types) if t == "flat"]
+    assert on_flat and len(on_flat) < 8  # the spread puts some robots on flat courses, not all
+    assert env.commands.curriculum.last_tracking == pytest.approx(sum(on_flat) / 10 / len(on_flat))
+    assert float(extras["log"]["Parkour/goal_vel_tracking"]) == pytest.approx(sum(range(8)) / 10 / 8)
+    assert float(extras["log"]["Parkour/command_curriculum_tracking"]) == pytest.approx(sum(on_flat) / 10 / len(on_flat))
+    # no flat courses: one clear error naming the way out
+    no_flat = dataclasses.replace(env_cfg(curriculum=curr), terrain=TerrainCfg(
+        num_rows=2, num_cols=3, max_init_level=1, terrain_proportions={"gap": 0.5, "hurdle": 0.5, "obstacle": 0.0,
+                                                                        "flat": 0.0}))
+    with pytest.raises(ValueError, match="judge_on: flat needs flat courses.*judge_on: all"):
+        ParkourEnv(no_flat, g1, num_envs=2, seed=0)
+    with pytest.raises(ValueError, match="judge_on 'some' is not one of"):
+        CommandCurriculumCfg(enabled=True, judge_on="some")
 
 
 def test_env_curriculum_needs_the_goal_velocity_reward(g1):

@@ -52,6 +52,11 @@ commands:
     threshold: 0.5            # tracking at which the range moves on (legged_gym widens at 0.8 of the maximum)
     step: 0.1                 # 10 moves from start_range to lin_vel_range
     window_s: 20.0            # s of simulated time per judgement (about one episode, as legged_gym)
+    # flat: judge only the episodes on flat courses; all: every ended episode. On gaps and hurdles the
+    # terrain, not the speed, holds a robot back until it can cross them (the terrain curriculum's job):
+    # G1 vision at v_c <= 0.5 reached 45 % of the goals on flat courses and 2-5 % on gaps and hurdles, and
+    # its tracking over all courses stayed at 0.24-0.38 for 700 iterations.
+    judge_on: flat
 
 observations:
   history_length: 10        # H frames of proprio_history, oldest first, newest last (SPEC default)
