@@ -7,12 +7,12 @@ is denser there. G1 vision from iteration 2,300, 200 iterations each (README "Tr
 policies"): v_c in [0.2, 0.5] raised the mean speed from 0.215 to 0.291 m/s and the goals from 1.9 % to
 4.5 % of a course.
 
-How: v_c is drawn from a range that moves from `start_range` to the configured `lin_vel_range` in steps of
-`step` (a fraction of the way). Every `window_s` of simulated time the episodes that ended in the window
-(on flat courses, `judge_on: flat`: on a gap or hurdle the terrain, not the speed, limits the progress
-while the robot cannot cross it yet) are judged on their goal-velocity tracking, the episode mean of min(<d, v>, v_c) / v_c (1 = the
-commanded progress on every step); at or above `threshold` the range moves one step on. It never moves
-back (as legged_gym's). The progress is part of the env's curriculum state, which checkpoints carry, so a
+How: v_c is drawn from a range that moves from `start_range` to the configured `lin_vel_range` in steps
+of `step` (a fraction of the way). Every `window_s` of simulated time the episodes that ended in the
+window (on flat courses, `judge_on: flat`: on a gap or hurdle the terrain, not the speed, limits the
+progress while the robot cannot cross it yet) are judged on their goal-velocity tracking, the episode
+mean of min(<d, v>, v_c) / v_c (1 = the commanded progress on every step); at or above `threshold` the
+range moves one step on. It never moves back (as legged_gym's). The progress is part of the env's curriculum state, which checkpoints carry, so a
 resumed run continues where it stopped.
 """
 from __future__ import annotations

@@ -133,7 +133,8 @@ def test_judge_on_flat_judges_only_the_episodes_on_flat_courses(g1, monkeypatch)
     assert on_flat and len(on_flat) < 8  # the spread puts some robots on flat courses, not all
     assert env.commands.curriculum.last_tracking == pytest.approx(sum(on_flat) / 10 / len(on_flat))
     assert float(extras["log"]["Parkour/goal_vel_tracking"]) == pytest.approx(sum(range(8)) / 10 / 8)
-    assert float(extras["log"]["Parkour/command_curriculum_tracking"]) == pytest.approx(sum(on_flat) / 10 / len(on_flat))
+    judged = float(extras["log"]["Parkour/command_curriculum_tracking"])
+    assert judged == pytest.approx(sum(on_flat) / 10 / len(on_flat))
     # no flat courses: one clear error naming the way out
     no_flat = dataclasses.replace(env_cfg(curriculum=curr), terrain=TerrainCfg(
         num_rows=2, num_cols=3, max_init_level=1, terrain_proportions={"gap": 0.5, "hurdle": 0.5, "obstacle": 0.0,

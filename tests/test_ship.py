@@ -19,6 +19,7 @@ import train  # noqa: E402
 from test_play import SMALL  # noqa: E402
 from test_training import TINY  # noqa: E402
 from vbcom.checkpoint import OPTIMIZER_KEYS, load_checkpoint, load_policy  # noqa: E402
+from vbcom.model_card import iteration_samples  # noqa: E402
 from vbcom.shipping import store_guard, write_slim  # noqa: E402
 
 ENVS, STEPS, ITERS = 8, 4, 2  # TINY: train.num_steps_per_env=4
@@ -63,6 +64,17 @@ def test_ship_writes_slim_checkpoints_with_the_same_weights(runs, shipped):
         assert counts and all(c > 0 for c in counts)
         curve = shipped / f"{role}_curve.png"
         assert curve.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and curve.stat().st_size < 200 * 1024
+
+
+@pytest.mark.parametrize("steps, envs, processes, seconds", [
+    (4, 16, 1, 1.0157), (4, 16, 1, 0.0203), (4, 8, 1, 5.5), (4, 8, 1, 7.0), (24, 256, 1, 2.37), (24, 256, 3, 11.9),
+    (24, 1, 1, 0.7), (24, 256, 2, 2.0)])
+def test_iteration_samples_undo_rsl_rls_truncated_fps(steps, envs, processes, seconds):
+    samples = steps * envs * processes
+    fps = int(samples / seconds)  # what rsl-rl logs: 11 samples/s x 5.5 s = 60.5 for 64 samples
+    assert iteration_samples(fps, seconds, steps, steps * envs) == samples
+    # a session that ran 384 of the 256 robots the configuration now has: a multiple of the steps
+    assert iteration_samples(int(24 * 384 / 2.1), 2.1, 24, 24 * 256) == 24 * 384
 
 
 def test_card_facts_come_from_the_logs_and_configuration(shipped):

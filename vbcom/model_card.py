@@ -13,6 +13,7 @@ others' sections.
 from __future__ import annotations
 
 import json
+import math
 import shlex
 import time
 from pathlib import Path
@@ -107,6 +108,21 @@ def train_commands(config: dict, iterations: int, shipped: str | Path, init_from
     return {"resume": shlex.join(resume), "reproduce": shlex.join(reproduce)}
 
 
+def iteration_samples(fps: float, seconds: float, steps_per_env: int, per_iteration: int) -> int:
+    """Samples of one logged iteration from rsl-rl's fps = int(samples / seconds).
+
+    samples lies in [fps x seconds, fps x seconds + seconds). It is a multiple of `per_iteration`
+    (num_steps_per_env x num_envs of the checkpoint's configuration) times the processes of a torchrun,
+    or, for a session that ran another num_envs, of num_steps_per_env. The result is the smallest
+    multiple of `per_iteration` in that range, else the smallest multiple of num_steps_per_env (exact
+    while an iteration takes less than num_steps_per_env seconds)."""
+    low = fps * seconds
+    whole = per_iteration * math.ceil(low / per_iteration - 1e-6)
+    if whole < low + seconds:
+        return whole
+    return steps_per_env * math.ceil(low / steps_per_env - 1e-6)
+
+
 def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, source: str | Path,
                machine: str | None = None) -> tuple[dict, dict[str, dict[int, float]]]:
     """(card, scalars): the model-card facts (plain data, stored in the slim checkpoint) and the curves."""
@@ -115,9 +131,9 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
     per_iter = config["train"]["num_steps_per_env"] * config["run"]["num_envs"]
     logged = sorted(set(scalars["fps"]) & set(scalars["collect"]) & set(scalars["learn"]))
     seconds = [scalars["collect"][i] + scalars["learn"][i] for i in logged]
-    # rsl-rl logs fps = int(samples / time) per iteration, samples counting every process of a torchrun
-    logged_samples = sum(scalars["fps"][i] * s for i, s in zip(logged, seconds))
-    samples = round(logged_samples + (iterations - len(logged)) * per_iter)
+    steps = config["train"]["num_steps_per_env"]
+    logged_samples = sum(iteration_samples(scalars["fps"][i], s, steps, per_iter) for i, s in zip(logged, seconds))
+    samples = int(logged_samples + (iterations - len(logged)) * per_iter)
     rows = config["env"]["terrain"]["num_rows"]
     level = _final(scalars["terrain_level"])
     card = {
