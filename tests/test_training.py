@@ -115,6 +115,10 @@ def test_resume_restores_the_command_curriculum_progress(tmp_path, capsys):
     resumed.load(ckpt)
     assert resumed.env.commands.curriculum.progress == pytest.approx(0.3)
     assert resumed.env.commands.speed_range == pytest.approx((0.2 + 0.3 * 0.3, 0.5 + 0.3 * 0.5))
+    # a run started from these weights (--init-from: the Noisy Perceptive baseline) goes on from them too
+    noisy = make_runner(policy="noisy", log_dir=tmp_path / "n", seed=1, extra=on)
+    noisy.init_from(ckpt)
+    assert noisy.env.commands.curriculum.progress == pytest.approx(0.3) and noisy.current_learning_iteration == 0
     # switched off on resume: the saved progress is ignored and v_c ~ U(lin_vel_range)
     off = make_runner(log_dir=tmp_path / "c", seed=1)
     off.load(ckpt)

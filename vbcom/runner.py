@@ -208,10 +208,14 @@ class VBComRunner(OnPolicyRunner):
             self.current_learning_iteration = int(ckpt["iter"])
         if slim:  # fresh Adam moments, but the schedule's step size carries on
             self._carry_learning_rate(ckpt)
+        self._restore_env_curriculum(ckpt)
+        return ckpt.get("infos")
+
+    def _restore_env_curriculum(self, ckpt: dict) -> None:
+        """The env's learning progress saved with `ckpt` (the command curriculum's), if both have one."""
         infos = ckpt.get("infos") or {}
         if "env_curriculum" in infos and hasattr(self.env, "load_curriculum_state"):
             self.env.load_curriculum_state(infos["env_curriculum"])
-        return ckpt.get("infos")
 
     def _carry_learning_rate(self, ckpt: dict) -> None:
         """The adaptive schedule's step size of `ckpt` (if it has one) into PPO's fresh optimiser."""
@@ -223,15 +227,18 @@ class VBComRunner(OnPolicyRunner):
     def init_from(self, path: str | Path, map_location: str | None = None) -> dict:
         """Start from another run's weights (train.py --init-from): actor with its velocity estimator,
         critic, return estimator and normalisers, and the adaptive learning rate; fresh optimisers and this
-        run's iteration count (0). The source may be of another policy type with the same observations
-        (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision policy). Its
-        path, type and iterations go to every checkpoint's meta["init_from"] (the model card shows them)."""
+        run's iteration count (0); the env's command curriculum goes on from the source's progress (the
+        command range its weights were trained to). The source may be of another policy type with the same
+        observations (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision
+        policy). Its path, type and iterations go to every checkpoint's meta["init_from"] (the model card
+        shows them)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
         check_compatible(ckpt, self.meta, path, keys=("robot",))
         self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": False, "iteration": False, "rnd": False},
                       True)
         self._carry_learning_rate(ckpt)
+        self._restore_env_curriculum(ckpt)  # the command range the weights were trained to
         source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
         self.meta["init_from"] = {"path": str(path), "policy_type": ckpt["meta"]["policy_type"],
                                   "iterations": int(ckpt["iter"]), **({"from": source} if source else {})}
