@@ -337,18 +337,6 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         scale = self.reward_computer.scales["tracking_goal_vel"]
         return self._episode_sum_rows[self._tracking_row, ids] / (scale * steps.float().clamp_min(1.0))
 
-    def curriculum_state(self) -> dict:
-        """What checkpoints carry of the env's learning progress (the command curriculum's)."""
-        c = self.commands.curriculum
-        return {"command_curriculum": c.state_dict()} if c is not None else {}
-
-    def load_curriculum_state(self, state: dict) -> None:
-        """Restore `curriculum_state()` (a resumed run). A run resumed with the curriculum switched off
-        ignores the saved progress; one switched on without a saved progress starts at 0."""
-        c = self.commands.curriculum
-        if "command_curriculum" in state and c is not None:
-            c.load_state_dict(state["command_curriculum"])
-
     # ------------------------------------------------------------------ observations
     def _observations(self, reset_ids: torch.Tensor, commands_current: bool = False) -> TensorDict:
         """Observation groups of the current state; `commands_current`: c_t is already up to date."""

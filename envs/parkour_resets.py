@@ -116,6 +116,44 @@ class ResetsMixin:
         qvel[:, 6:6 + a] = rng.uniform(-c.joint_vel_noise, c.joint_vel_noise, (n, a))
         return qpos, qvel
 
+    def curriculum_state(self) -> dict:
+        """What checkpoints carry of the env's learning progress: the command curriculum's and, while the
+        terrain curriculum runs, every robot's terrain row (a resumed run would otherwise start again from
+        rows 0..max_init_level)."""
+        state = {}
+        if self.commands.curriculum is not None:
+            state["command_curriculum"] = self.commands.curriculum.state_dict()
+        if self.curriculum_enabled and self.eval_tiles is None:
+            state["terrain_rows"] = self.terrain_rows.tolist()
+            state["terrain_num_rows"] = self.cfg.terrain.num_rows
+        return state
+
+    def load_curriculum_state(self, state: dict) -> list[str]:
+        """Restore `curriculum_state()` (a resumed run); returns notes for the console on what could not be
+        restored as saved. The command progress is ignored by a run with that curriculum switched off (one
+        switched on without a saved progress starts at 0). Terrain rows: restored robot by robot for the
+        same number of robots, drawn from the saved rows for another number, not restored for a grid of
+        another number of rows; then every robot starts a new episode on its row (no curriculum step)."""
+        notes = []
+        if "command_curriculum" in state and self.commands.curriculum is not None:
+            self.commands.curriculum.load_state_dict(state["command_curriculum"])
+        saved = state.get("terrain_rows")
+        if saved is not None and self.curriculum_enabled and self.eval_tiles is None:
+            rows = torch.as_tensor(saved, dtype=torch.long, device=self.device)
+            if int(state.get("terrain_num_rows", -1)) != self.cfg.terrain.num_rows:
+                notes.append(f"terrain rows not restored: the checkpoint's grid has {state.get('terrain_num_rows')} "
+                             f"rows, this one {self.cfg.terrain.num_rows}")
+                return notes
+            if len(rows) != self.num_envs:
+                pick = torch.randint(0, len(rows), (self.num_envs,), generator=self.generator,
+                                     device=self.generator.device).to(self.device)
+                notes.append(f"terrain rows of {self.num_envs} robots drawn from the checkpoint's {len(rows)}")
+                rows = rows[pick]
+            self.terrain_rows = rows.clamp(0, self.cfg.terrain.num_rows - 1)
+            self._first_reset = True  # the reset below places robots on their rows without a curriculum step
+            self.reset()
+        return notes
+
     def seed_everything(self, seed: int) -> None:
         """Reseed every generator the env draws from and start the next `reset()` afresh (initial
         tiles, no curriculum step): afterwards `reset()` and the steps that follow are a function of

@@ -125,6 +125,32 @@ def test_resume_restores_the_command_curriculum_progress(tmp_path, capsys):
     assert off.env.commands.curriculum is None and off.env.commands.speed_range == (0.5, 1.0)
 
 
+def test_resume_puts_every_robot_back_on_its_terrain_row(tmp_path, capsys):
+    """The terrain curriculum goes on: same robots -> same rows, placed on their tiles at once; another
+    number of robots -> rows drawn from the saved ones; another grid -> not restored, with a console line."""
+    three = ["env.terrain.num_rows=3", "env.terrain.max_init_level=0"]
+    first = make_runner(log_dir=tmp_path / "a", extra=three)
+    rows = torch.tensor([2, 1] * 8)
+    first.env.terrain_rows = rows.clone()
+    first.save(tmp_path / "rows.pt")
+    assert load_checkpoint(tmp_path / "rows.pt")["infos"]["env_curriculum"]["terrain_rows"] == rows.tolist()
+    same = make_runner(log_dir=tmp_path / "b", seed=1, extra=three)
+    assert same.env.terrain_rows.tolist() == [0] * 16  # max_init_level 0: everyone starts on row 0
+    same.load(tmp_path / "rows.pt")
+    env = same.env
+    assert env.terrain_rows.tolist() == rows.tolist()
+    spawn = env.spawn_table[env.terrain_rows, env.terrain_cols][:, :2]  # the tiles' start points
+    assert float(torch.linalg.vector_norm(env.base_pos[:, :2] - spawn, dim=1).max()) < 0.5
+    more = make_runner(log_dir=tmp_path / "c", num_envs=32, extra=three)
+    more.load(tmp_path / "rows.pt")
+    assert set(more.env.terrain_rows.tolist()) <= {1, 2} and len(set(more.env.terrain_rows.tolist())) == 2
+    other_grid = make_runner(log_dir=tmp_path / "d", seed=1)  # 2 rows
+    capsys.readouterr()
+    other_grid.load(tmp_path / "rows.pt")
+    assert "terrain rows not restored: the checkpoint's grid has 3 rows, this one 2" in capsys.readouterr().out
+    assert set(other_grid.env.terrain_rows.tolist()) <= {0, 1}
+
+
 def test_checkpoints_every_save_interval_named_by_completed_iterations(tmp_path):
     """5 iterations at save_interval 2: after 2 and 4 completed iterations, and the final one; no model_0."""
     runner = make_runner(log_dir=tmp_path, extra=["train.save_interval=2"])

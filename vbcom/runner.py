@@ -188,8 +188,8 @@ class VBComRunner(OnPolicyRunner):
         self.logger.save_model(str(path), self.iterations_done)
 
     def _infos(self, infos: dict | None = None) -> dict | None:
-        """rsl-rl's `infos` of a checkpoint plus the env's learning progress (the command curriculum's),
-        which load() restores."""
+        """rsl-rl's `infos` of a checkpoint plus the env's learning progress (the command curriculum's
+        progress, the robots' terrain rows), which load() restores."""
         state = getattr(self.env, "curriculum_state", dict)()
         return {**(infos or {}), "env_curriculum": state} if state else infos
 
@@ -212,10 +212,12 @@ class VBComRunner(OnPolicyRunner):
         return ckpt.get("infos")
 
     def _restore_env_curriculum(self, ckpt: dict) -> None:
-        """The env's learning progress saved with `ckpt` (the command curriculum's), if both have one."""
+        """The env's learning progress saved with `ckpt` (the command curriculum's progress, the robots'
+        terrain rows), if both have one."""
         infos = ckpt.get("infos") or {}
         if "env_curriculum" in infos and hasattr(self.env, "load_curriculum_state"):
-            self.env.load_curriculum_state(infos["env_curriculum"])
+            for note in self.env.load_curriculum_state(infos["env_curriculum"]) or []:
+                print(f"resume: {note}", flush=True)
 
     def _carry_learning_rate(self, ckpt: dict) -> None:
         """The adaptive schedule's step size of `ckpt` (if it has one) into PPO's fresh optimiser."""
