@@ -12,8 +12,8 @@ of `step` (a fraction of the way). Every `window_s` of simulated time the episod
 window (on flat courses, `judge_on: flat`: on a gap or hurdle the terrain, not the speed, limits the
 progress while the robot cannot cross it yet) are judged on their goal-velocity tracking, the episode
 mean of min(<d, v>, v_c) / v_c (1 = the commanded progress on every step); at or above `threshold` the
-range moves one step on. It never moves back (as legged_gym's). The progress is part of the env's curriculum state, which checkpoints carry, so a
-resumed run continues where it stopped.
+range moves one step on. It never moves back (as legged_gym's). The progress is part of the env's
+curriculum state, which checkpoints carry, so a resumed run continues where it stopped.
 """
 from __future__ import annotations
 
@@ -82,18 +82,23 @@ class CommandCurriculum:
         """The slowest v_c any progress draws (sets the longest episode)."""
         return min(self.cfg.start_range[0], self.final_range[0])
 
-    def step(self, ended_tracking: torch.Tensor) -> bool:
-        """One policy step: `ended_tracking` (k,) the tracking of the episodes that ended on it.
-        Returns True when the range moved on at this step."""
+    def step(self, ended_tracking: torch.Tensor, judged: torch.Tensor | None = None) -> bool:
+        """One policy step: `ended_tracking` (k,) the tracking of the episodes that ended on it, `judged`
+        (k,) bool which of them count (default: all). The window's sums stay on the tensors' device
+        until its last step (no host sync per step on a GPU). Returns True when the range moved on."""
         if ended_tracking.numel():
-            self._sum += float(ended_tracking.sum())
-            self._count += int(ended_tracking.numel())
+            if judged is None:
+                self._sum = self._sum + ended_tracking.sum()
+                self._count = self._count + ended_tracking.numel()
+            else:
+                self._sum = self._sum + torch.where(judged, ended_tracking, 0.0).sum()
+                self._count = self._count + judged.sum()
         self._steps += 1
         if self._steps < self.window_steps:
             return False
         moved = False
-        if self._count:
-            self.last_tracking = self._sum / self._count
+        if int(self._count):
+            self.last_tracking = float(self._sum) / int(self._count)
             if self.last_tracking >= self.cfg.threshold and self.progress < 1.0:
                 self.progress = min(1.0, self.progress + self.cfg.step)
                 self.advances += 1

@@ -285,12 +285,14 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                 terrain_level=self.terrain_levels[done_ids])
             self.successes += int(success.sum())
             log["Parkour/goals_reached"] = ep["goals_fraction"].mean()
-            # per terrain type (of the episodes of that type that ended): which challenge holds robots back
+            # per terrain type (of the episodes of that type that ended): which challenge holds robots back;
+            # one host read (the counts) for all types
             ended_type = self._col_type_ids[self.terrain_cols[done_ids]]
-            for t, name in enumerate(self._col_type_names):
-                of_type = ended_type == t
-                if bool(of_type.any()):
-                    log[f"Parkour/goals_reached_{name}"] = ep["goals_fraction"][of_type].mean()
+            counts = torch.bincount(ended_type, minlength=len(self._col_type_names))
+            sums = torch.zeros(len(counts), device=self.device).index_add_(0, ended_type, ep["goals_fraction"])
+            for t, count in enumerate(counts.tolist()):
+                if count:
+                    log[f"Parkour/goals_reached_{self._col_type_names[t]}"] = sums[t] / count
             log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
             log["Parkour/success_rate"] = ep["success"].float().mean()
             log["Parkour/fall_rate"] = ep["fell"].float().mean()
@@ -303,8 +305,10 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                 tracking = self._episode_tracking(done_ids, ep["episode_steps"])
                 log["Parkour/goal_vel_tracking"] = tracking.mean()
         if self.commands.curriculum is not None:
-            judged = tracking[self._judged_cols[self.terrain_cols[done_ids]]] if len(done_ids) else self._no_tracking
-            self.commands.curriculum.step(judged)
+            if len(done_ids):
+                self.commands.curriculum.step(tracking, self._judged_cols[self.terrain_cols[done_ids]])
+            else:
+                self.commands.curriculum.step(self._no_tracking)
             log["Parkour/command_lin_vel_max"] = torch.tensor(self.commands.speed_range[1])
             if not math.isnan(self.commands.curriculum.last_tracking):  # the last judged window's mean
                 log["Parkour/command_curriculum_tracking"] = torch.tensor(self.commands.curriculum.last_tracking)

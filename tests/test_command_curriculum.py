@@ -59,6 +59,17 @@ def test_moves_only_at_the_end_of_a_window_on_the_episodes_that_ended_in_it():
     assert c.progress == pytest.approx(0.1)
 
 
+def test_only_the_judged_episodes_count():
+    c = curriculum(step=0.1, threshold=0.5, window_s=2 * DT)
+    assert not c.step(torch.tensor([0.9, 0.1]), judged=torch.tensor([True, False]))
+    assert c.step(torch.tensor([0.2, 0.6]), judged=torch.tensor([False, True]))
+    assert c.last_tracking == pytest.approx((0.9 + 0.6) / 2) and c.progress == pytest.approx(0.1)
+    # a window whose ended episodes are all unjudged is not judged
+    c.step(torch.tensor([0.9]), judged=torch.tensor([False]))
+    assert not c.step(torch.zeros(0))
+    assert c.last_tracking == pytest.approx(0.75) and c.progress == pytest.approx(0.1)
+
+
 def test_state_round_trip_and_bad_values():
     c = curriculum()
     c.load_state_dict({"progress": 0.3, "advances": 3})
