@@ -14,7 +14,10 @@ traceback). `--max-iterations` counts iterations of this call (a resumed run con
 count from the checkpoint). `--init-from` starts a new run (iteration 0, fresh optimisers) from another
 run's weights, of the same policy type or of one with the same observations: the Noisy Perceptive
 baseline fine-tuned from the vision policy (`--policy noisy --init-from runs/g1_vision/model_N.pt`)
-learns the noise curriculum without first relearning to walk. `--action-std` restarts the action noise
+learns the noise curriculum without first relearning to walk. A blind run may start from a perceptive
+policy (`--policy blind --init-from checkpoints/g1/vision.pt`): its terrain latent of flat ground is folded
+into the blind actor's first layer (vbcom.blind_init), so the blind policy starts by walking as the vision
+policy does on flat ground. `--action-std` restarts the action noise
 of a resumed or initialised run. Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU,
 nccl with --device cuda); every process owns its own batch of --num-envs robots.
 """
@@ -75,7 +78,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--run-dir", default=None, help="output folder (default runs/<robot>_<policy>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint to continue from (models, optimisers, iteration)")
     p.add_argument("--init-from", default=None, metavar="CKPT",
-                   help="start from another run's weights (iteration 0, fresh optimisers); vision -> noisy allowed")
+                   help="start from another run's weights (iteration 0, fresh optimisers); vision -> noisy, "
+                        "vision or noisy -> blind (folded) allowed")
     p.add_argument("--action-std", type=_positive_float, default=None, metavar="STD",
                    help="start this call's Gaussian action noise at STD (after --resume/--init-from, which keep the "
                         "learnt one; a new run starts at policy.init_noise_std)")
@@ -200,8 +204,11 @@ def main(argv: list[str] | None = None) -> Path:
             print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
         if args.init_from is not None:
             src = runner.init_from(args.init_from)
-            print(f"initialised from {src['path']} ({src['policy_type']} policy, {src['iterations']} iterations): "
-                  f"fresh optimisers, learning rate {runner.alg.learning_rate:g}, iteration 0", flush=True)
+            fold = ("; its flat-ground terrain latent (every heightmap cell "
+                    f"{src['folded_flat_heightmap']:.3f} m) folded into the first layer" if "folded_flat_heightmap"
+                    in src else "")
+            print(f"initialised from {src['path']} ({src['policy_type']} policy, {src['iterations']} iterations"
+                  f"{fold}): fresh optimisers, learning rate {runner.alg.learning_rate:g}, iteration 0", flush=True)
         if args.action_std is not None:
             runner.set_action_std(args.action_std)
             print(f"action noise std set to {args.action_std:g} for every joint", flush=True)

@@ -104,6 +104,15 @@ def check_kind(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<ch
 # policy types whose observations (and so networks) are the same: a run of one may start from the other's
 # weights (train.py --init-from), e.g. the Noisy Perceptive baseline fine-tuned from the vision policy
 SAME_OBSERVATIONS = ({"vision", "noisy"},)
+# (source, target) pairs whose weights are converted on --init-from: a blind run from a perceptive policy,
+# the flat-ground terrain latent folded into its first layer (vbcom.blind_init)
+FOLDED = {("vision", "blind"), ("noisy", "blind")}
+
+
+def init_sources(policy_type: str) -> list[str]:
+    """The policy types whose checkpoints may start a `policy_type` run (train.py --init-from)."""
+    same = {policy_type}.union(*(g for g in SAME_OBSERVATIONS if policy_type in g))
+    return sorted(same | {src for src, dst in FOLDED if dst == policy_type})
 
 
 def check_init_source(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<checkpoint>") -> None:
@@ -112,10 +121,10 @@ def check_init_source(ckpt: dict, robot: str, policy_type: str, path: str | Path
     problems = []
     if found.get("robot") != robot:
         problems.append(f"robot {found.get('robot')!r}, expected {robot!r}")
-    source = found.get("policy_type")
-    if source != policy_type and not any({source, policy_type} <= group for group in SAME_OBSERVATIONS):
-        valid = sorted({policy_type}.union(*(g for g in SAME_OBSERVATIONS if policy_type in g)))
-        problems.append(f"policy type {source!r}, expected one of {valid} (the same observations)")
+    source, valid = found.get("policy_type"), init_sources(policy_type)
+    if source not in valid:
+        problems.append(f"policy type {source!r}, expected one of {valid} (the same observations, or a "
+                        "perceptive policy for a blind run)")
     if problems:
         raise CheckpointMismatchError(f"checkpoint {path} cannot initialise this run: " + "; ".join(problems))
 

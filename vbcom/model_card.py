@@ -212,8 +212,11 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
     if card.get("init_from"):
         src = card["init_from"]
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
-                                            f"{src['iterations']} iterations; train.py --init-from); the "
-                                            "iterations and samples above are this run's own"))
+                                            f"{src['iterations']} iterations; train.py --init-from"
+                                            + (f"; its terrain latent of flat ground (every heightmap cell "
+                                               f"{src['folded_flat_heightmap']:.3f} m) folded into the first "
+                                               "layer, vbcom.blind_init" if "folded_flat_heightmap" in src else "")
+                                            + "); the iterations and samples above are this run's own"))
     if card.get("history"):
         rows.append(("history", card["history"]))
     if guard:

@@ -25,8 +25,9 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
-from vbcom.checkpoint import (check_compatible, check_init_source, has_optimizers, load_checkpoint, make_meta,
-                              save_checkpoint)
+from vbcom.blind_init import flat_heightmap_value, fold_into_blind
+from vbcom.checkpoint import (FOLDED, check_compatible, check_init_source, has_optimizers, load_checkpoint,
+                              make_meta, save_checkpoint)
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
@@ -232,18 +233,27 @@ class VBComRunner(OnPolicyRunner):
         run's iteration count (0); the env's command curriculum goes on from the source's progress (the
         command range its weights were trained to). The source may be of another policy type with the same
         observations (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision
-        policy). Its path, type and iterations go to every checkpoint's meta["init_from"] (the model card
+        policy), or a perceptive policy for a blind run (vbcom.blind_init: the flat-ground terrain latent
+        folded into the actor's first layer). Its path, type and iterations go to every checkpoint's meta["init_from"] (the model card
         shows them)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
-        check_compatible(ckpt, self.meta, path, keys=("robot",))
+        source_type = ckpt["meta"]["policy_type"]
+        folded = (source_type, self.meta["policy_type"]) in FOLDED
+        expected = self.meta
+        if folded:  # a blind run from a perceptive policy: the heightmap is the one observation they differ in
+            expected = {**self.meta, "obs_dims": {k: v for k, v in self.meta["obs_dims"].items() if k != "heightmap"}}
+        check_compatible(ckpt, expected, path, keys=("robot",))
+        if folded:
+            ckpt["actor_state_dict"] = fold_into_blind(ckpt)
         self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": False, "iteration": False, "rnd": False},
                       True)
         self._carry_learning_rate(ckpt)
         self._restore_env_curriculum(ckpt)  # the command range the weights were trained to
         source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
-        self.meta["init_from"] = {"path": str(path), "policy_type": ckpt["meta"]["policy_type"],
-                                  "iterations": int(ckpt["iter"]), **({"from": source} if source else {})}
+        self.meta["init_from"] = {"path": str(path), "policy_type": source_type, "iterations": int(ckpt["iter"]),
+                                  **({"from": source} if source else {}),
+                                  **({"folded_flat_heightmap": flat_heightmap_value(ckpt["config"])} if folded else {})}
         return self.meta["init_from"]
 
     def set_action_std(self, std: float) -> None:
