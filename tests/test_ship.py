@@ -102,19 +102,23 @@ def test_card_commands_compose_the_checkpoint_configuration(shipped, which):
     assert resolved == expected
 
 
-def test_card_of_a_run_started_from_other_weights_names_its_source(runs, tmp_path):
-    """The Noisy Perceptive baseline fine-tuned from the vision run (train.py --init-from): its card says so,
-    and its reproduce command starts from the same source weights."""
-    noisy = train.main(["--robot", "g1", "--policy", "noisy", "--num-envs", str(ENVS), "--max-iterations", "1",
-                        "--run-dir", str(tmp_path / "noisy"), "--init-from", str(runs["vision"]), *SETS])
+@pytest.mark.parametrize("role", ["noisy", "blind"])
+def test_card_of_a_run_started_from_other_weights_names_its_source(runs, tmp_path, role):
+    """The Noisy Perceptive baseline fine-tuned from the vision run, or a blind run started from it
+    (train.py --init-from): its card says so (the blind one: the folded flat-ground latent), and its
+    reproduce command starts from the same source weights."""
+    run = train.main(["--robot", "g1", "--policy", role, "--num-envs", str(ENVS), "--max-iterations", "1",
+                      "--run-dir", str(tmp_path / role), "--init-from", str(runs["vision"]), *SETS])
     out = tmp_path / "ck" / "g1"
-    ship.main(["--noisy", str(noisy), "--out", str(out), "--machine", "test machine",
-               "--history", "noisy=action std reset to 0.3", "--history", "noisy=at iteration 1."])
-    card = load_checkpoint(out / "noisy.pt")["meta"]["card"]
-    assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS}
+    ship.main([f"--{role}", str(run), "--out", str(out), "--machine", "test machine",
+               "--history", f"{role}=action std reset to 0.3", "--history", f"{role}=at iteration 1."])
+    card = load_checkpoint(out / f"{role}.pt")["meta"]["card"]
+    fold = {"folded_flat_heightmap": pytest.approx(-0.728)} if role == "blind" else {}  # g1's base height
+    assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS, **fold}
     readme = (out.parent / "README.md").read_text()
-    assert (f"| initialised from | the weights of `{runs['vision']}` (vision policy, {ITERS} iterations; "
-            "train.py --init-from)") in readme
+    row = f"| initialised from | the weights of `{runs['vision']}` (vision policy, {ITERS} iterations; train.py --init-from"
+    assert row + ("; its terrain latent of flat ground (every heightmap cell -0.728 m) folded into the first "
+                  "layer, vbcom.blind_init)" if role == "blind" else ")") in readme
     assert "Reproduce (from the same source weights):" in readme
     assert "| history | action std reset to 0.3 at iteration 1. |" in readme
     argv = shlex.split(card["reproduce"])
