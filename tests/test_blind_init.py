@@ -92,3 +92,9 @@ def test_runner_init_from_a_vision_run_folds_and_records_it(tmp_path):
         want = vision.alg.actor(seen)
         got = blind.alg.actor(obs)
     torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
+    # a resumed run keeps naming its source weights (the model card's "initialised from" and its reproduce command)
+    blind.learn(1)
+    resumed = make_runner(policy="blind", log_dir=tmp_path / "r", seed=2)
+    resumed.load(blind.last_checkpoint())
+    resumed.learn(1)
+    assert load_checkpoint(resumed.last_checkpoint())["meta"]["init_from"] == src

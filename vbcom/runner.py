@@ -199,7 +199,8 @@ class VBComRunner(OnPolicyRunner):
         """Resume: models, normalisers, all optimisers and the iteration count; refuses a mismatched checkpoint.
         A slim checkpoint (no optimiser states, vbcom.shipping) resumes models, normalisers, the iteration
         count and the adaptive learning rate with fresh optimisers. The env's curriculum state saved with it
-        (the command curriculum's progress) is restored."""
+        (the command curriculum's progress) is restored, and so is the run's meta["init_from"] (a run started
+        with --init-from keeps naming its source weights across resumes)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_compatible(ckpt, self.meta, path)
         slim = not has_optimizers(ckpt)
@@ -210,6 +211,8 @@ class VBComRunner(OnPolicyRunner):
         if slim:  # fresh Adam moments, but the schedule's step size carries on
             self._carry_learning_rate(ckpt)
         self._restore_env_curriculum(ckpt)
+        if ckpt["meta"].get("init_from"):
+            self.meta["init_from"] = ckpt["meta"]["init_from"]
         return ckpt.get("infos")
 
     def _restore_env_curriculum(self, ckpt: dict) -> None:
@@ -234,8 +237,8 @@ class VBComRunner(OnPolicyRunner):
         command range its weights were trained to). The source may be of another policy type with the same
         observations (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision
         policy), or a perceptive policy for a blind run (vbcom.blind_init: the flat-ground terrain latent
-        folded into the actor's first layer). Its path, type and iterations go to every checkpoint's meta["init_from"] (the model card
-        shows them)."""
+        folded into the actor's first layer). Its path, type and iterations go to every checkpoint's
+        meta["init_from"] (the model card shows them)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
         source_type = ckpt["meta"]["policy_type"]
