@@ -1,7 +1,7 @@
 """A blind policy started from a perceptive policy's weights (`train.py --policy blind --init-from VISION.pt`).
 
 Why: trained from scratch on 2 CPU cores the G1 blind policy learnt to stand and then to shuffle (0.14 % of
-the goals at TL 0 after 4,400 iterations), while the vision policy learnt to walk. A perceptive actor's
+the goals at TL 0 after 4,000 iterations), while the vision policy learnt to walk. A perceptive actor's
 first layer reads [proprio, velocity estimate, terrain latent z]. On flat ground, with the base at its
 target height, every heightmap cell holds the same value, so z is a constant z_flat and
 
@@ -18,7 +18,6 @@ import torch
 
 from vbcom.networks import TerrainEncoder, _normalizer
 
-PERCEPTIVE = frozenset({"vision", "noisy"})
 ENCODER = "core.terrain_encoder."
 HEIGHTMAP_NORMALIZER = "core.heightmap_normalizer."
 FIRST_LAYER = "core.mlp.0."
@@ -41,7 +40,8 @@ def flat_terrain_latent(actor_state: dict, config: dict, heightmap_dim: int) -> 
     normalizer = _normalizer(heightmap_dim, bool(policy["obs_normalization"]))
     for module, prefix in ((encoder, ENCODER), (normalizer, HEIGHTMAP_NORMALIZER)):
         module.load_state_dict({k[len(prefix):]: v for k, v in actor_state.items() if k.startswith(prefix)})
-    encoder.eval(), normalizer.eval()
+    encoder.eval()
+    normalizer.eval()
     flat = torch.full((1, heightmap_dim), flat_heightmap_value(config), dtype=torch.float32)
     with torch.no_grad():
         return encoder(normalizer(flat.to(next(encoder.parameters()).device)))[0]
@@ -50,7 +50,8 @@ def flat_terrain_latent(actor_state: dict, config: dict, heightmap_dim: int) -> 
 def fold_into_blind(ckpt: dict) -> dict:
     """The actor state of a blind policy made from the perceptive checkpoint `ckpt` (module docstring): the
     terrain encoder and heightmap normaliser dropped, the flat-ground latent folded into the first layer's
-    bias. The other networks of `ckpt` are already the blind policy's shapes."""
+    bias. The terrain latent is the last block of the first layer's input (vbcom.networks.ActorCore.latent:
+    [proprio, velocity, terrain latent]). The other networks of `ckpt` are already the blind policy's shapes."""
     state = {k: v.float() if v.is_floating_point() else v for k, v in ckpt["actor_state_dict"].items()}
     heightmap_dim = int(ckpt["meta"]["obs_dims"]["heightmap"])
     z = flat_terrain_latent(state, ckpt["config"], heightmap_dim).to(state[FIRST_LAYER + "weight"].device)
