@@ -204,11 +204,10 @@ def main(argv: list[str] | None = None) -> Path:
             print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
         if args.init_from is not None:
             src = runner.init_from(args.init_from)
-            fold = ("; its flat-ground terrain latent (every heightmap cell "
-                    f"{src['folded_flat_heightmap']:.3f} m) folded into the first layer" if "folded_flat_heightmap"
-                    in src else "")
+            from vbcom.blind_init import fold_note
+
             print(f"initialised from {src['path']} ({src['policy_type']} policy, {src['iterations']} iterations"
-                  f"{fold}): fresh optimisers, learning rate {runner.alg.learning_rate:g}, iteration 0", flush=True)
+                  f"{fold_note(src)}): fresh optimisers, learning rate {runner.alg.learning_rate:g}, iteration 0", flush=True)
         if args.action_std is not None:
             runner.set_action_std(args.action_std)
             print(f"action noise std set to {args.action_std:g} for every joint", flush=True)

@@ -21,6 +21,16 @@ from vbcom.networks import TerrainEncoder, _normalizer
 ENCODER = "core.terrain_encoder."
 HEIGHTMAP_NORMALIZER = "core.heightmap_normalizer."
 FIRST_LAYER = "core.mlp.0."
+FOLD_KEY = "folded_flat_heightmap"  # in meta["init_from"] of a run started by a fold: the flat map's value
+
+
+def fold_note(init_from: dict) -> str:
+    """'; its terrain latent of flat ground (...) folded into the first layer' for the meta["init_from"] of
+    a folded start (console and model card), '' for any other start."""
+    if FOLD_KEY not in init_from:
+        return ""
+    return (f"; its terrain latent of flat ground (every heightmap cell {init_from[FOLD_KEY]:.3f} m) folded "
+            "into the first layer")
 
 
 def flat_heightmap_value(config: dict) -> float:

@@ -18,6 +18,7 @@ import shlex
 import time
 from pathlib import Path
 
+from vbcom.blind_init import fold_note
 from vbcom.precision import cpu_model
 from vbcom.shipping import ROLES, shipped_checkpoints
 
@@ -211,12 +212,10 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
                              f"shipped {card['shipped_at']}")]
     if card.get("init_from"):
         src = card["init_from"]
+        fold = fold_note(src) + (", vbcom.blind_init" if fold_note(src) else "")
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
-                                            f"{src['iterations']} iterations; train.py --init-from"
-                                            + (f"; its terrain latent of flat ground (every heightmap cell "
-                                               f"{src['folded_flat_heightmap']:.3f} m) folded into the first "
-                                               "layer, vbcom.blind_init" if "folded_flat_heightmap" in src else "")
-                                            + "); the iterations and samples above are this run's own"))
+                                            f"{src['iterations']} iterations; train.py --init-from{fold}); "
+                                            "the iterations and samples above are this run's own"))
     if card.get("history"):
         rows.append(("history", card["history"]))
     if guard:

@@ -25,7 +25,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
-from vbcom.blind_init import flat_heightmap_value, fold_into_blind
+from vbcom.blind_init import FOLD_KEY, flat_heightmap_value, fold_into_blind
 from vbcom.checkpoint import (FOLDED, check_compatible, check_init_source, has_optimizers, load_checkpoint,
                               make_meta, save_checkpoint)
 from vbcom.config import PolicyCfg, TrainCfg
@@ -256,7 +256,7 @@ class VBComRunner(OnPolicyRunner):
         source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
         self.meta["init_from"] = {"path": str(path), "policy_type": source_type, "iterations": int(ckpt["iter"]),
                                   **({"from": source} if source else {}),
-                                  **({"folded_flat_heightmap": flat_heightmap_value(ckpt["config"])} if folded else {})}
+                                  **({FOLD_KEY: flat_heightmap_value(ckpt["config"])} if folded else {})}
         return self.meta["init_from"]
 
     def set_action_std(self, std: float) -> None:
