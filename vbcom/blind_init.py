@@ -1,7 +1,7 @@
 """A blind policy started from a perceptive policy's weights (`train.py --policy blind --init-from VISION.pt`).
 
 Why: trained from scratch on 2 CPU cores the G1 blind policy learnt to stand and then to shuffle (0.14 % of
-the goals at TL 0 after 4,000 iterations), while the vision policy learnt to walk. A perceptive actor's
+the goals at TL 0 after 4,400 iterations), while the vision policy learnt to walk. A perceptive actor's
 first layer reads [proprio, velocity estimate, terrain latent z]. On flat ground, with the base at its
 target height, every heightmap cell holds the same value, so z is a constant z_flat and
 

@@ -212,7 +212,8 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
                              f"shipped {card['shipped_at']}")]
     if card.get("init_from"):
         src = card["init_from"]
-        fold = fold_note(src) + (", vbcom.blind_init" if fold_note(src) else "")
+        note = fold_note(src)
+        fold = note + ", vbcom.blind_init" if note else ""
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
                                             f"{src['iterations']} iterations; train.py --init-from{fold}); "
                                             "the iterations and samples above are this run's own"))
