@@ -55,6 +55,7 @@ from envs.parkour_resets import ResetsMixin
 from envs.parkour_state import StateMixin, quat_rotate_inverse, yaw_quat  # noqa: F401  (importable here as before)
 from envs.perception.perception import Perception
 from envs.rewards import FeetAirTime, RewardComputer, RewardInputs, feet_in_contact, soft_joint_pos_limits, soft_limits
+from envs.rewards.regularisation_curriculum import RegularisationCurriculum
 from envs.scene import build_scene
 from envs.terminations import TerminationInputs, compute_failures, roll_pitch_from_quat, time_out
 from envs.terrain import Terrain, initial_tiles
@@ -128,6 +129,10 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         # --- components
         self.commands = GoalCommands(cfg.commands, self.num_envs, cfg.terrain.num_goals, self.dt, dev, self.generator)
         self.reward_computer = RewardComputer(robot.reward_weights, self.dt, cfg.rewards)
+        reg_cfg = cfg.rewards.regularisation_curriculum
+        self.reg_curriculum = RegularisationCurriculum(reg_cfg, self.dt) if reg_cfg.enabled else None
+        if self.reg_curriculum is not None:
+            self.reward_computer.regularisation_scale = self.reg_curriculum.scale
         # row of the goal-velocity term in the episode sums: the tracking the command curriculum judges
         names = self.reward_computer.names
         self._tracking_row = names.index("tracking_goal_vel") if "tracking_goal_vel" in names else None
@@ -250,6 +255,9 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         rewards, per_term = self.reward_computer.compute(inputs)
         # the env fills RewardInputs the same way every step: its shapes are checked on the first step only
         self.reward_computer.validate_inputs = False
+        if self.reg_curriculum is not None:  # judged on this step's clip; the scale weights the next step on
+            self.reg_curriculum.step(self.reward_computer.last_clipped)
+            self.reward_computer.regularisation_scale = self.reg_curriculum.scale
         rewards = torch.where(failed, torch.zeros_like(rewards), rewards)
         if per_term:
             terms = torch.stack(list(per_term.values()))  # (terms, N), in episode_sums order
@@ -276,6 +284,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         log = {"Parkour/terrain_level": self.terrain_levels.mean(),
                # share of steps whose regularisation sum the reward clip floored (envs/rewards/params.py)
                "Parkour/reward_clipped_share": self.reward_computer.last_clipped.float().mean()}
+        if self.reg_curriculum is not None:
+            log["Parkour/regularisation_scale"] = torch.tensor(self.reg_curriculum.scale)
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if len(done_ids) > 0:
             ep = self.metrics.finish(

@@ -117,12 +117,14 @@ class ResetsMixin:
         return qpos, qvel
 
     def curriculum_state(self) -> dict:
-        """What checkpoints carry of the env's learning progress: the command curriculum's and, while the
-        terrain curriculum runs, every robot's terrain row (a resumed run would otherwise start again from
-        rows 0..max_init_level)."""
+        """What checkpoints carry of the env's learning progress: the command and regularisation curricula's
+        and, while the terrain curriculum runs, every robot's terrain row (a resumed run would otherwise start
+        again from rows 0..max_init_level)."""
         state = {}
         if self.commands.curriculum is not None:
             state["command_curriculum"] = self.commands.curriculum.state_dict()
+        if self.reg_curriculum is not None:
+            state["regularisation_curriculum"] = self.reg_curriculum.state_dict()
         if self.curriculum_enabled and self.eval_tiles is None:
             state["terrain_rows"] = self.terrain_rows.tolist()
             state["terrain_num_rows"] = self.cfg.terrain.num_rows
@@ -131,12 +133,16 @@ class ResetsMixin:
     def load_curriculum_state(self, state: dict) -> list[str]:
         """Restore `curriculum_state()` (a resumed run); returns notes for the console on what could not be
         restored as saved. The command progress is ignored by a run with that curriculum switched off (one
-        switched on without a saved progress starts at 0). Terrain rows: restored robot by robot for the
+        switched on without a saved progress starts at 0; the regularisation scale likewise, at its initial
+        scale). Terrain rows: restored robot by robot for the
         same number of robots, drawn from the saved rows for another number, not restored for a grid of
         another number of rows; then every robot starts a new episode on its row (no curriculum step)."""
         notes = []
         if "command_curriculum" in state and self.commands.curriculum is not None:
             self.commands.curriculum.load_state_dict(state["command_curriculum"])
+        if "regularisation_curriculum" in state and self.reg_curriculum is not None:
+            self.reg_curriculum.load_state_dict(state["regularisation_curriculum"])
+            self.reward_computer.regularisation_scale = self.reg_curriculum.scale
         saved = state.get("terrain_rows")
         if saved is not None and self.curriculum_enabled and self.eval_tiles is None:
             rows = torch.as_tensor(saved, dtype=torch.long, device=self.device)

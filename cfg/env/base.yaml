@@ -98,3 +98,11 @@ init_state:                 # small noise around the default pose: no large join
 late_obstacle:              # env.drop_obstacle(ids, distance_ahead, size): the paper's dynamic obstacles
   perception_lag_s: 1.0     # s before the perceived map shows it (elevation-map integration); 1e6 = never
   default_distance_ahead: 1.0  # m in front of the base when drop_obstacle gets no distance
+
+rewards:                    # the other reward parameters keep their defaults (envs/rewards/params.py)
+  regularisation_curriculum:  # envs/rewards/regularisation_curriculum.py: the clip floored 100 % of the shipped
+    enabled: false            # runs' steps, so no penalty had a gradient; this weights them by a growing scale
+    initial_scale: 0.05       # x the regularisation sum (the shipped G1 vision: -15 /s at full weights, floor ~-0.5 /s)
+    target_clipped_share: 0.25  # the scale grows while at most a quarter of the steps are floored
+    growth: 1.1               # x per move: 0.05 -> 1 in 32 moves
+    window_s: 5.0             # s of simulated time per judgement (~10 iterations of 24 steps)

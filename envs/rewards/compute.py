@@ -66,6 +66,8 @@ class RewardComputer:
         # the positive task reward: task terms with a positive weight (goal velocity, yaw)
         self.positive_task_names = [n for n in self.task_names if self.weights[n] > 0]
         self.last_clipped: torch.Tensor | None = None  # (N,) bool of the last compute()
+        # multiplies the regularisation sum before the clip (the regularisation curriculum sets it)
+        self.regularisation_scale = 1.0
 
     @property
     def names(self) -> list[str]:
@@ -73,7 +75,8 @@ class RewardComputer:
         return list(self.scales)
 
     def compute(self, s: RewardInputs) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """-> (total (N,), {name: weight * dt * term (N,)}) for the env's per-term episode sums.
+        """-> (total (N,), {name: weight * dt * term (N,)}) for the env's per-term episode sums (at the
+        full weights: `regularisation_scale` weights the total only).
 
         The terms read this computer's `params`, whatever `s.params` holds."""
         if s.params is not self.params:
@@ -93,6 +96,8 @@ class RewardComputer:
                     positive_task = positive_task + value
             else:
                 regularisation = regularisation + value
+        if self.regularisation_scale != 1.0:
+            regularisation = regularisation * self.regularisation_scale
         total = task + regularisation
         clip = self.params.reward_clip
         if clip == "regularisation":

@@ -5,9 +5,11 @@ are the same for every robot and shape what a term measures, so they get their o
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
+
+from envs.rewards.regularisation_curriculum import RegularisationCurriculumCfg
 
 REWARD_CLIPS = ("regularisation", "total", "none")
 
@@ -49,6 +51,9 @@ class RewardParamsCfg:
     # The task terms (the paper's goal velocity, yaw tracking and collision, and our termination penalty):
     # never clipped.
     task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision", "termination")
+    # the regularisation sum weighted by a scale that grows to 1 while few steps are clipped
+    # (envs/rewards/regularisation_curriculum.py); off: the weights count in full from the start
+    regularisation_curriculum: RegularisationCurriculumCfg = field(default_factory=RegularisationCurriculumCfg)
 
     def __post_init__(self) -> None:
         for name in ("soft_joint_pos_limit_factor", "soft_joint_vel_limit_factor", "soft_torque_limit_factor"):
