@@ -255,8 +255,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         rewards, per_term = self.reward_computer.compute(inputs)
         # the env fills RewardInputs the same way every step: its shapes are checked on the first step only
         self.reward_computer.validate_inputs = False
-        if self.reg_curriculum is not None:  # judged on this step's clip; the scale weights the next step on
-            self.reg_curriculum.step(self.reward_computer.last_clipped)
+        if self.reg_curriculum is not None:  # judged on this step's floor; the scale weights the next step on
+            self.reg_curriculum.step(self.reward_computer.last_below_floor)
             self.reward_computer.regularisation_scale = self.reg_curriculum.scale
         rewards = torch.where(failed, torch.zeros_like(rewards), rewards)
         if per_term:
@@ -283,7 +283,9 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         }
         log = {"Parkour/terrain_level": self.terrain_levels.mean(),
                # share of steps whose regularisation sum the reward clip floored (envs/rewards/params.py)
-               "Parkour/reward_clipped_share": self.reward_computer.last_clipped.float().mean()}
+               "Parkour/reward_clipped_share": self.reward_computer.last_clipped.float().mean(),
+               # share of steps whose (scaled) regularisation lies below that floor, whatever the clip
+               "Parkour/regularisation_below_floor_share": self.reward_computer.last_below_floor.float().mean()}
         if self.reg_curriculum is not None:
             log["Parkour/regularisation_scale"] = torch.tensor(self.reg_curriculum.scale)
         done_ids = dones.nonzero(as_tuple=False).flatten()

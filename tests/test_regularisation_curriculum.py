@@ -25,7 +25,7 @@ def curriculum(**cfg) -> RegularisationCurriculum:
 
 
 def test_scale_grows_at_the_end_of_a_window_whose_clipped_share_is_at_most_the_target():
-    c = curriculum(initial_scale=0.5, growth=1.5, target_clipped_share=0.25, window_s=4 * DT)
+    c = curriculum(initial_scale=0.5, growth=1.5, target_below_floor_share=0.25, window_s=4 * DT)
     # one of four robots clipped on every step: share 0.25, at the target
     clipped = torch.tensor([True, False, False, False])
     assert [c.step(clipped) for _ in range(4)] == [False, False, False, True]
@@ -53,8 +53,8 @@ def test_state_round_trip_and_bad_values():
     assert (d.scale, d.advances) == (0.3, 7)
     with pytest.raises(ValueError, match="scale must be in"):
         d.load_state_dict({"scale": 0.0})
-    for bad, match in [({"initial_scale": 1.5}, "initial_scale"), ({"target_clipped_share": 1.0}, "target_clipped"),
-                       ({"growth": 1.0}, "growth"), ({"window_s": 0.0}, "window_s")]:
+    for bad, match in [({"initial_scale": 1.5}, "initial_scale"), ({"growth": 1.0}, "growth"),
+                       ({"target_below_floor_share": 1.0}, "target_below_floor"), ({"window_s": 0.0}, "window_s")]:
         with pytest.raises(ValueError, match=match):
             RegularisationCurriculumCfg(enabled=True, **bad)
 
@@ -75,7 +75,14 @@ def test_scale_weights_the_regularisation_before_the_clip_and_never_the_task_ter
     computer.regularisation_scale = 0.5  # -0.04: floored at -0.02 again
     total, _ = computer.compute(s)
     torch.testing.assert_close(total, torch.tensor([0.04 - 0.3 - 0.02, 0.04 - 0.02]))
-    assert computer.last_clipped.tolist() == [True, True]
+    assert computer.last_clipped.tolist() == [True, True] and computer.last_below_floor.tolist() == [True, True]
+    # without a clip the same steps lie below the floor (what the curriculum judges), but count in full
+    plain = RewardComputer({"tracking_yaw": 2.0, "collision": -15.0, "lin_vel_z": -1.0}, 0.02,
+                           RewardParamsCfg(reward_clip="none"))
+    plain.regularisation_scale = 0.5
+    total, _ = plain.compute(s)
+    torch.testing.assert_close(total, torch.tensor([0.04 - 0.3 - 0.04, 0.04 - 0.04]))
+    assert plain.last_clipped.tolist() == [False, False] and plain.last_below_floor.tolist() == [True, True]
 
 
 def env_cfg(reg: RegularisationCurriculumCfg) -> EnvCfg:
@@ -88,7 +95,7 @@ def env_cfg(reg: RegularisationCurriculumCfg) -> EnvCfg:
 def test_env_scales_its_reward_logs_the_scale_and_checkpoints_carry_it():
     g1 = robots.load("g1")
     # target share 0.99: robots holding the default pose are clipped on fewer steps, so every 5-step window grows
-    reg = RegularisationCurriculumCfg(enabled=True, initial_scale=0.1, growth=2.0, target_clipped_share=0.99,
+    reg = RegularisationCurriculumCfg(enabled=True, initial_scale=0.1, growth=2.0, target_below_floor_share=0.99,
                                       window_s=5 * DT)
     env = ParkourEnv(env_cfg(reg), g1, num_envs=2, seed=0)
     assert env.reward_computer.regularisation_scale == pytest.approx(0.1)

@@ -2,7 +2,8 @@
 
 `RewardParamsCfg.reward_clip` chooses the clip (default "regularisation": the task terms count in full,
 the sum of the other terms is floored at -regularisation_floor x the positive task reward; "total":
-legged_gym's max(sum, 0); "none"). `last_clipped` (N,) tells which steps the clip changed.
+legged_gym's max(sum, 0); "none"). `last_clipped` (N,) tells which steps the clip changed,
+`last_below_floor` (N,) which steps' regularisation lies below the floor, whatever the clip.
 
 Multiplying by the policy dt makes a weight a rate per second: the return over an episode of fixed
 duration does not change with the control frequency. Terms with weight 0 are not evaluated at all.
@@ -66,6 +67,7 @@ class RewardComputer:
         # the positive task reward: task terms with a positive weight (goal velocity, yaw)
         self.positive_task_names = [n for n in self.task_names if self.weights[n] > 0]
         self.last_clipped: torch.Tensor | None = None  # (N,) bool of the last compute()
+        self.last_below_floor: torch.Tensor | None = None  # (N,) bool: regularisation < -floor x positive task
         # multiplies the regularisation sum before the clip (the regularisation curriculum sets it)
         self.regularisation_scale = 1.0
 
@@ -99,10 +101,13 @@ class RewardComputer:
         if self.regularisation_scale != 1.0:
             regularisation = regularisation * self.regularisation_scale
         total = task + regularisation
+        floor = -self.params.regularisation_floor * positive_task.clamp_min(0.0)
+        # whatever the clip: which steps' regularisation lies below the floor (the regularisation curriculum
+        # judges this share; under the `regularisation` clip it is the clipped share)
+        self.last_below_floor = regularisation < floor
         clip = self.params.reward_clip
         if clip == "regularisation":
-            floor = -self.params.regularisation_floor * positive_task.clamp_min(0.0)
-            self.last_clipped = regularisation < floor
+            self.last_clipped = self.last_below_floor
             total = task + torch.maximum(regularisation, floor)
         elif clip == "total":
             self.last_clipped = total < 0.0

@@ -9,8 +9,10 @@ policies"). Hwangbo et al. (2019) weight the cost terms by a curriculum factor t
 reason: a fresh policy cannot satisfy the full costs and learns nothing from them.
 
 How: the regularisation sum is multiplied by `scale` before the clip (the task terms never are). Every
-`window_s` of simulated time the share of steps the clip floored in the window is judged; at or below
-`target_clipped_share` the scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's
+`window_s` of simulated time the share of the window's steps whose scaled regularisation lies below the
+floor (-regularisation_floor x the positive task reward: the steps the `regularisation` clip floors; with
+`reward_clip: none` the same test, nothing floored) is judged; at or below `target_below_floor_share` the
+scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's
 curricula never move back. The scale is part of the env's curriculum state, which checkpoints carry, so
 a resumed run continues where it stopped; a run resumed from a checkpoint without it starts at
 `initial_scale`. The per-term episode logs stay at the full weights; `Parkour/regularisation_scale` logs
@@ -32,7 +34,7 @@ class RegularisationCurriculumCfg:
     # the scale a run without a saved scale starts at, in (0, 1]
     initial_scale: float = 0.05
     # the scale grows while at most this share of the window's steps is floored by the clip, in [0, 1)
-    target_clipped_share: float = 0.25
+    target_below_floor_share: float = 0.25
     # factor per move (> 1)
     growth: float = 1.1
     # simulated seconds per judgement
@@ -42,9 +44,9 @@ class RegularisationCurriculumCfg:
         if not 0.0 < self.initial_scale <= 1.0:
             raise ValueError(f"rewards.regularisation_curriculum.initial_scale must be in (0, 1], "
                              f"got {self.initial_scale}")
-        if not 0.0 <= self.target_clipped_share < 1.0:
-            raise ValueError(f"rewards.regularisation_curriculum.target_clipped_share must be in [0, 1), "
-                             f"got {self.target_clipped_share}")
+        if not 0.0 <= self.target_below_floor_share < 1.0:
+            raise ValueError(f"rewards.regularisation_curriculum.target_below_floor_share must be in [0, 1), "
+                             f"got {self.target_below_floor_share}")
         if not self.growth > 1.0:
             raise ValueError(f"rewards.regularisation_curriculum.growth must be > 1, got {self.growth}")
         if not self.window_s > 0.0:
@@ -64,7 +66,7 @@ class RegularisationCurriculum:
         self.last_share = float("nan")  # clipped share of the last judged window
 
     def step(self, clipped: torch.Tensor) -> bool:
-        """One policy step: `clipped` (N,) bool, which robots' regularisation the clip floored. The sum
+        """One policy step: `clipped` (N,) bool, which robots' regularisation lies below the floor. The sum
         stays on the tensor's device until the window's last step. Returns True when the scale grew."""
         self._clipped = self._clipped + clipped.float().mean()
         self._steps += 1
@@ -72,7 +74,7 @@ class RegularisationCurriculum:
             return False
         self.last_share = float(self._clipped) / self._steps
         self._steps, self._clipped = 0, 0.0
-        if self.last_share <= self.cfg.target_clipped_share and self.scale < 1.0:
+        if self.last_share <= self.cfg.target_below_floor_share and self.scale < 1.0:
             self.scale = min(1.0, self.scale * self.cfg.growth)
             self.advances += 1
             return True
