@@ -50,6 +50,7 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
     assert sorted((r["method"], r["level"]) for r in rows) == [
         ("Blind", ""), ("VB-Com", "0.0"), ("VB-Com", "1.0"), ("Vision", "0.0"), ("Vision", "1.0")]
     assert all(r["episodes"] == "2" for r in rows)
+    assert all(float(r["action_rate"]) >= 0.0 for r in rows)  # smoothness column (recorder test below)
     table = (a / "table.md").read_text()
     assert "| 100% noise | VB-Com |" in table and "| Goals Completed(%) |" in table
     play.main(_args(checkpoints, tmp_path / "b"))
@@ -374,3 +375,18 @@ def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
     assert seeds == [("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)]  # repeat r: seed * 1000 + r
     assert [(r.terrain, r.repeat, r.arrays["reward"].shape[1]) for r in results] == [
         ("gap", 0, 2), ("gap", 1, 2), ("hurdle", 0, 2), ("hurdle", 1, 2)]
+
+
+def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episode():
+    from vbcom.evaluation.recorder import SettingRecorder
+    rec = SettingRecorder(2)
+    zeros, no = torch.zeros(2), torch.zeros(2, dtype=torch.bool)
+    # robot 0: actions (0, 0), (1, 0), (1, 2), (1, 2): changes 1, 4, 0 -> 5 / 3. Robot 1: (0, 0), (3, 0), then
+    # done on step 2; its later (auto-reset) steps do not count -> 9 / 1
+    actions = [[[0, 0], [0, 0]], [[1, 0], [3, 0]], [[1, 2], [5, 5]], [[1, 2], [9, 9]]]
+    for t, a in enumerate(actions):
+        done = torch.tensor([False, t == 1])
+        rec.step(zeros, zeros, no, zeros, done, no, actions=torch.tensor(a, dtype=torch.float32))
+    np.testing.assert_allclose(rec.mean_action_rate(), [5 / 3, 9.0])
+    assert rec.arrays()["mean_action_rate"].shape == (2,)
+    assert SettingRecorder(2).mean_action_rate() is None

@@ -2,7 +2,9 @@
 
 Every robot runs exactly one episode: steps after its first `done` (the env auto-resets it) are recorded as
 inactive and never counted. Values must be the episode's own, taken before any auto-reset (goals reached
-so far, including a goal reached on the final step).
+so far, including a goal reached on the final step). `action_rate` is |a_t - a_{t-1}|^2 of the actions the
+method sent (NaN on an episode's first step, which has no previous action): a smoothness figure, not a
+paper metric, so it goes to results.csv only (`mean_action_rate`).
 """
 from __future__ import annotations
 
@@ -19,14 +21,25 @@ class SettingRecorder:
         self.failed = torch.zeros(num_envs, dtype=torch.bool, device=device)
         self._steps: dict[str, list[torch.Tensor]] = {k: [] for k in ("reward", "goals", "collision", "speed", "active")}
         self._trace: dict[str, list[torch.Tensor]] = {k: [] for k in TRACE_KEYS}
+        self._action_rate: list[torch.Tensor] = []
+        self._last_actions: torch.Tensor | None = None
 
     @property
     def all_done(self) -> bool:
         return not bool(self.alive.any())
 
-    def step(self, reward, goals, collision, speed, done, failed, diagnostics=None) -> None:
-        """One policy step for all robots: (N,) tensors; `failed` marks episodes ending by failure now."""
+    def step(self, reward, goals, collision, speed, done, failed, diagnostics=None, actions=None) -> None:
+        """One policy step for all robots: (N,) tensors; `failed` marks episodes ending by failure now;
+        `actions` (N, A) the actions sent on this step."""
         active = self.alive.clone()
+        if actions is not None:
+            actions = actions.detach().float()
+            if self._last_actions is None:
+                rate = torch.full((self.num_envs,), float("nan"), device=actions.device)
+            else:
+                rate = (actions - self._last_actions).square().sum(dim=-1)
+            self._action_rate.append(rate)
+            self._last_actions = actions.clone()
         for key, value in (("reward", reward), ("goals", goals), ("collision", collision), ("speed", speed),
                            ("active", active)):
             self._steps[key].append(value.detach().reshape(-1).clone())
@@ -44,7 +57,21 @@ class SettingRecorder:
         out["active"] = out["active"].astype(bool)
         out["collision"] = out["collision"].astype(bool)
         out["failed"] = self.failed.cpu().numpy()
+        rate = self.mean_action_rate()
+        if rate is not None:
+            out["mean_action_rate"] = rate
         return out
+
+    def mean_action_rate(self) -> np.ndarray | None:
+        """(N,) mean |a_t - a_{t-1}|^2 over each robot's episode steps after its first (None: not recorded)."""
+        if not self._action_rate:
+            return None
+        rate = torch.stack(self._action_rate).cpu().numpy()
+        active = torch.stack(self._steps["active"]).cpu().numpy().astype(bool)
+        rate = np.where(active, rate, np.nan)
+        counts = np.sum(~np.isnan(rate), axis=0)
+        sums = np.nansum(rate, axis=0)
+        return np.divide(sums, counts, out=np.full(rate.shape[1], np.nan), where=counts > 0)
 
     def trace(self) -> dict[str, np.ndarray] | None:
         """(S, N) arrays of the switching diagnostics (VB-Com only), else None."""

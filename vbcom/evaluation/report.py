@@ -86,12 +86,16 @@ def ablation_table(results: list[SettingResult], num_goals: int, title: str) -> 
 
 
 def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]:
-    """One row per setting (terrain x noise x level x repeat) with its six metrics."""
+    """One row per setting (terrain x noise x level x repeat) with its six metrics and the action rate."""
     rows = []
     for r in results:
         row = {"method": r.label, "kind": r.kind, "terrain": r.terrain, "noise": r.noise,
                "level": r.level, "repeat": r.repeat, "episodes": int(r.arrays["failed"].shape[0])}
-        row.update(setting_metrics(**r.arrays, num_goals=num_goals))
+        arrays = {k: v for k, v in r.arrays.items() if k != "mean_action_rate"}
+        row.update(setting_metrics(**arrays, num_goals=num_goals))
+        rate = r.arrays.get("mean_action_rate")
+        # not a paper metric: |a_t - a_{t-1}|^2 per step, the mean over the setting's episodes (recorder.py)
+        row["action_rate"] = float(np.nanmean(rate)) if rate is not None and np.isfinite(rate).any() else float("nan")
         rows.append(row)
     return rows
 

@@ -106,7 +106,7 @@ def run_setting(env, method, cfg: EvalCfg, terrain: str | list[str], noise: str,
         actions = method.act(obs)
         probe.before()
         obs, rewards, dones, extras = env.step(actions)
-        rec.step(**probe.after(rewards, dones, extras), diagnostics=method.diagnostics())
+        rec.step(**probe.after(rewards, dones, extras), diagnostics=method.diagnostics(), actions=actions)
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if done_ids.numel():
             method.reset(done_ids)
