@@ -102,7 +102,7 @@ late_obstacle:              # env.drop_obstacle(ids, distance_ahead, size): the 
 rewards:                    # the other reward parameters keep their defaults (envs/rewards/params.py)
   regularisation_curriculum:  # envs/rewards/regularisation_curriculum.py: the clip floored 100 % of the shipped
     enabled: false            # runs' steps, so no penalty had a gradient; this weights them by a growing scale
-    initial_scale: 0.05       # x the regularisation sum (the shipped G1 vision: -15 /s at full weights, floor ~-0.5 /s)
+    initial_scale: 0.05       # x the regularisation sum (G1 vision 6,475: -15 /s at full weights, floor ~-0.5 /s)
     target_below_floor_share: 0.25  # grows while at most a quarter of the steps lie below the clip's floor
     growth: 1.1               # x per move: 0.05 -> 1 in 32 moves
     window_s: 5.0             # s of simulated time per judgement (~10 iterations of 24 steps)

@@ -2,18 +2,17 @@
 
 Why: the reward clip (`reward_clip: regularisation`, envs/rewards/params.py) floors the regularisation sum
 at -0.5 x the step's positive task reward. A policy whose penalties lie far below the floor feels none of
-them: a penalty it halves still sits on the floor, so no gradient asks for smaller ones. Every shipped G1
-run had 100 % of its steps floored from iteration ~400 on, and its deterministic actions changed by
-|a_t - a_{t-1}|^2 = 30 per step (ankle pitch targets jumping 0.7 rad in 20 ms; README "Training the shipped
-policies"). Hwangbo et al. (2019) weight the cost terms by a curriculum factor that grows to 1 for the same
+them: a penalty it halves still sits on the floor, so no gradient asks for smaller ones. The G1 runs
+before this curriculum had 100 % of their steps floored from iteration ~400 on, and vision 6,475's
+deterministic actions changed by |a_t - a_{t-1}|^2 = 30 per step (ankle pitch targets jumping 0.7 rad in
+20 ms; README "Training the shipped policies", night). Hwangbo et al. (2019) weight the cost terms by a curriculum factor that grows to 1 for the same
 reason: a fresh policy cannot satisfy the full costs and learns nothing from them.
 
 How: the regularisation sum is multiplied by `scale` before the clip (the task terms never are). Every
 `window_s` of simulated time the share of the window's steps whose scaled regularisation lies below the
 floor (-regularisation_floor x the positive task reward: the steps the `regularisation` clip floors; with
 `reward_clip: none` the same test, nothing floored) is judged; at or below `target_below_floor_share` the
-scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's
-curricula never move back. The scale is part of the env's curriculum state, which checkpoints carry, so
+scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's curricula never move back. The scale is part of the env's curriculum state, which checkpoints carry, so
 a resumed run continues where it stopped; a run resumed from a checkpoint without it starts at
 `initial_scale`. The per-term episode logs stay at the full weights; `Parkour/regularisation_scale` logs
 the scale.
