@@ -134,9 +134,9 @@ class ResetsMixin:
         """Restore `curriculum_state()` (a resumed run); returns notes for the console on what could not be
         restored as saved. The command progress is ignored by a run with that curriculum switched off (one
         switched on without a saved progress starts at 0; the regularisation scale likewise, at its initial
-        scale). Terrain rows: restored robot by robot for the
-        same number of robots, drawn from the saved rows for another number, not restored for a grid of
-        another number of rows; then every robot starts a new episode on its row (no curriculum step)."""
+        scale). Terrain rows: restored robot by robot for the same number of robots, drawn from the saved
+        rows for another number, not restored for a grid of another number of rows; then every robot starts
+        a new episode on its row (no curriculum step)."""
         notes = []
         if "command_curriculum" in state and self.commands.curriculum is not None:
             self.commands.curriculum.load_state_dict(state["command_curriculum"])
