@@ -378,7 +378,7 @@ def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
 
 
 def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episode():
-    from vbcom.evaluation.recorder import SettingRecorder
+    from vbcom.evaluation.recorder import ACTION_RATE_KEY, SettingRecorder
     rec = SettingRecorder(2)
     zeros, no = torch.zeros(2), torch.zeros(2, dtype=torch.bool)
     # robot 0: actions (0, 0), (1, 0), (1, 2), (1, 2): changes 1, 4, 0 -> 5 / 3. Robot 1: (0, 0), (3, 0), then
@@ -388,5 +388,5 @@ def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episod
         done = torch.tensor([False, t == 1])
         rec.step(zeros, zeros, no, zeros, done, no, actions=torch.tensor(a, dtype=torch.float32))
     np.testing.assert_allclose(rec.mean_action_rate(), [5 / 3, 9.0])
-    assert rec.arrays()["mean_action_rate"].shape == (2,)
+    assert rec.arrays()[ACTION_RATE_KEY].shape == (2,)
     assert SettingRecorder(2).mean_action_rate() is None

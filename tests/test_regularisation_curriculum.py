@@ -94,7 +94,7 @@ def env_cfg(reg: RegularisationCurriculumCfg) -> EnvCfg:
 
 def test_env_scales_its_reward_logs_the_scale_and_checkpoints_carry_it():
     g1 = robots.load("g1")
-    # target share 0.99: robots holding the default pose are clipped on fewer steps, so every 5-step window grows
+    # target share 0.99: a window grows unless every step of it lies below the floor (zero actions: it does not)
     reg = RegularisationCurriculumCfg(enabled=True, initial_scale=0.1, growth=2.0, target_below_floor_share=0.99,
                                       window_s=5 * DT)
     env = ParkourEnv(env_cfg(reg), g1, num_envs=2, seed=0)

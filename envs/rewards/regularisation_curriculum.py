@@ -5,17 +5,18 @@ at -0.5 x the step's positive task reward. A policy whose penalties lie far belo
 them: a penalty it halves still sits on the floor, so no gradient asks for smaller ones. The G1 runs
 before this curriculum had 100 % of their steps floored from iteration ~400 on, and vision 6,475's
 deterministic actions changed by |a_t - a_{t-1}|^2 = 30 per step (ankle pitch targets jumping 0.7 rad in
-20 ms; README "Training the shipped policies", night). Hwangbo et al. (2019) weight the cost terms by a curriculum factor that grows to 1 for the same
-reason: a fresh policy cannot satisfy the full costs and learns nothing from them.
+20 ms; README "Training the shipped policies", night). Hwangbo et al. (2019) weight the cost terms by a
+curriculum factor that grows to 1 for the same reason: a fresh policy cannot satisfy the full costs and
+learns nothing from them.
 
 How: the regularisation sum is multiplied by `scale` before the clip (the task terms never are). Every
 `window_s` of simulated time the share of the window's steps whose scaled regularisation lies below the
 floor (-regularisation_floor x the positive task reward: the steps the `regularisation` clip floors; with
 `reward_clip: none` the same test, nothing floored) is judged; at or below `target_below_floor_share` the
-scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's curricula never move back. The scale is part of the env's curriculum state, which checkpoints carry, so
-a resumed run continues where it stopped; a run resumed from a checkpoint without it starts at
-`initial_scale`. The per-term episode logs stay at the full weights; `Parkour/regularisation_scale` logs
-the scale.
+scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's curricula never move back. The
+scale is part of the env's curriculum state, which checkpoints carry, so a resumed run continues where it
+stopped; a run resumed from a checkpoint without it starts at `initial_scale`. The per-term episode logs
+stay at the full weights; `Parkour/regularisation_scale` logs the scale.
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ class RegularisationCurriculumCfg:
     enabled: bool = False
     # the scale a run without a saved scale starts at, in (0, 1]
     initial_scale: float = 0.05
-    # the scale grows while at most this share of the window's steps is floored by the clip, in [0, 1)
+    # the scale grows while at most this share of the window's steps lies below the clip's floor, in [0, 1)
     target_below_floor_share: float = 0.25
     # factor per move (> 1)
     growth: float = 1.1
@@ -53,7 +54,7 @@ class RegularisationCurriculumCfg:
 
 
 class RegularisationCurriculum:
-    """The current scale and the window's clip record."""
+    """The current scale and the window's below-floor record."""
 
     def __init__(self, cfg: RegularisationCurriculumCfg, dt: float):
         self.cfg = cfg
@@ -61,18 +62,18 @@ class RegularisationCurriculum:
         self.scale = float(cfg.initial_scale)
         self.advances = 0
         self._steps = 0
-        self._clipped: torch.Tensor | float = 0.0
-        self.last_share = float("nan")  # clipped share of the last judged window
+        self._below: torch.Tensor | float = 0.0
+        self.last_share = float("nan")  # below-floor share of the last judged window
 
-    def step(self, clipped: torch.Tensor) -> bool:
-        """One policy step: `clipped` (N,) bool, which robots' regularisation lies below the floor. The sum
+    def step(self, below_floor: torch.Tensor) -> bool:
+        """One policy step: `below_floor` (N,) bool, which robots' regularisation lies below the floor. The sum
         stays on the tensor's device until the window's last step. Returns True when the scale grew."""
-        self._clipped = self._clipped + clipped.float().mean()
+        self._below = self._below + below_floor.float().mean()
         self._steps += 1
         if self._steps < self.window_steps:
             return False
-        self.last_share = float(self._clipped) / self._steps
-        self._steps, self._clipped = 0, 0.0
+        self.last_share = float(self._below) / self._steps
+        self._steps, self._below = 0, 0.0
         if self.last_share <= self.cfg.target_below_floor_share and self.scale < 1.0:
             self.scale = min(1.0, self.scale * self.cfg.growth)
             self.advances += 1

@@ -4,7 +4,7 @@ Every robot runs exactly one episode: steps after its first `done` (the env auto
 inactive and never counted. Values must be the episode's own, taken before any auto-reset (goals reached
 so far, including a goal reached on the final step). `action_rate` is |a_t - a_{t-1}|^2 of the actions the
 method sent (NaN on an episode's first step, which has no previous action): a smoothness figure, not a
-paper metric, so it goes to results.csv only (`mean_action_rate`).
+paper metric, so it goes to results.csv only (`arrays()[ACTION_RATE_KEY]`).
 """
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 TRACE_KEYS = ("g_v", "g_b", "g_v_smooth", "g_th", "use_vision")
+ACTION_RATE_KEY = "mean_action_rate"  # (N,) in arrays(): not an input of vbcom.metrics
 
 
 class SettingRecorder:
@@ -59,7 +60,7 @@ class SettingRecorder:
         out["failed"] = self.failed.cpu().numpy()
         rate = self.mean_action_rate()
         if rate is not None:
-            out["mean_action_rate"] = rate
+            out[ACTION_RATE_KEY] = rate
         return out
 
     def mean_action_rate(self) -> np.ndarray | None:

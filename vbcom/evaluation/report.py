@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from vbcom.evaluation.recorder import pool
+from vbcom.evaluation.recorder import ACTION_RATE_KEY, pool
 from vbcom.metrics import METRICS, aggregate, setting_metrics
 
 METRIC_TITLES = {
@@ -91,11 +91,12 @@ def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]
     for r in results:
         row = {"method": r.label, "kind": r.kind, "terrain": r.terrain, "noise": r.noise,
                "level": r.level, "repeat": r.repeat, "episodes": int(r.arrays["failed"].shape[0])}
-        arrays = {k: v for k, v in r.arrays.items() if k != "mean_action_rate"}
+        arrays = {k: v for k, v in r.arrays.items() if k != ACTION_RATE_KEY}
         row.update(setting_metrics(**arrays, num_goals=num_goals))
-        rate = r.arrays.get("mean_action_rate")
         # not a paper metric: |a_t - a_{t-1}|^2 per step, the mean over the setting's episodes (recorder.py)
-        row["action_rate"] = float(np.nanmean(rate)) if rate is not None and np.isfinite(rate).any() else float("nan")
+        rate = r.arrays.get(ACTION_RATE_KEY)
+        finite = rate is not None and np.isfinite(rate).any()
+        row["action_rate"] = float(np.nanmean(rate)) if finite else float("nan")
         rows.append(row)
     return rows
 
