@@ -46,6 +46,7 @@ from envs.backend import make_backend
 from envs.commands import GoalCommands
 from envs.config import EnvCfg
 from envs.domain_rand import DomainRandomizer
+from envs.episode_log import failure_cause_entries, per_type_entries
 from envs.episode_metrics import EpisodeMetrics
 from envs.late_obstacles import LateObstacleMixin
 from envs.observations import ObservationBuilder
@@ -297,14 +298,10 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                 terrain_level=self.terrain_levels[done_ids])
             self.successes += int(success.sum())
             log["Parkour/goals_reached"] = ep["goals_fraction"].mean()
-            # per terrain type (of the episodes of that type that ended): which challenge holds robots back;
-            # one host read (the counts) for all types
-            ended_type = self._col_type_ids[self.terrain_cols[done_ids]]
-            counts = torch.bincount(ended_type, minlength=len(self._col_type_names))
-            sums = torch.zeros(len(counts), device=self.device).index_add_(0, ended_type, ep["goals_fraction"])
-            for t, count in enumerate(counts.tolist()):
-                if count:
-                    log[f"Parkour/goals_reached_{self._col_type_names[t]}"] = sums[t] / count
+            # which challenge holds robots back, and how they fail (envs/episode_log.py)
+            log.update(per_type_entries(self._col_type_ids[self.terrain_cols[done_ids]], self._col_type_names,
+                                        ep["goals_fraction"], ep["fell"]))
+            log.update(failure_cause_entries(parts, done_ids))
             log["Parkour/collision_ratio"] = ep["collision_ratio"].mean()
             log["Parkour/success_rate"] = ep["success"].float().mean()
             log["Parkour/fall_rate"] = ep["fell"].float().mean()

@@ -170,6 +170,12 @@ def test_robot_over_a_gap_falls_in_and_terminates(g1):
     assert not extras["time_outs"][0] and not extras["success"][0]
     assert extras["terminations"]["gap"][0]
     assert extras["episode_metrics"]["fell"][0]
+    # the curve's breakdown: the one ended episode was on a gap course and ended by the pit termination
+    log = extras["log"]
+    assert float(log["Parkour/fall_rate_gap"]) == 1.0 and float(log["Parkour/goals_reached_gap"]) == 0.0
+    assert float(log["Parkour/fail_share_gap"]) == 1.0
+    assert set(k for k in log if k.startswith("Parkour/fail_share_")) == {
+        f"Parkour/fail_share_{c}" for c in ("fall", "roll", "pitch", "gap")}
     # it fell ~1.1 m (0.8 m standing + 0.3 m below the floor): free fall takes sqrt(2 * 1.1 / g) = 0.47 s
     assert 15 <= step <= 40
     # the termination penalty, once, on the failure step: weight x dt over the logged episode seconds
@@ -200,6 +206,8 @@ def test_completing_the_course_is_a_success_not_a_failure(g1):
     # per terrain type: only the type of the episode that ended (a flat course) is logged
     assert float(extras["log"]["Parkour/goals_reached_flat"]) == 1.0
     assert not any(k in extras["log"] for k in ("Parkour/goals_reached_gap", "Parkour/goals_reached_hurdle"))
+    assert float(extras["log"]["Parkour/fall_rate_flat"]) == 0.0 and "Parkour/fall_rate_gap" not in extras["log"]
+    assert all(float(extras["log"][f"Parkour/fail_share_{c}"]) == 0.0 for c in ("fall", "roll", "pitch", "gap"))
     # the training curve's speed: a robot placed at rest that holds its pose barely moves in 0.1 s
     assert float(extras["log"]["Parkour/mean_velocity"]) == float(ep["mean_velocity"].mean())
     assert 0.0 <= float(extras["log"]["Parkour/mean_velocity"]) < 0.2
