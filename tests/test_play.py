@@ -213,6 +213,23 @@ def test_evaluation_physics_threads_replace_the_checkpoints_only_when_given():
     assert trained["sim"]["num_threads"] == 1
 
 
+def test_evaluation_pits_keep_the_papers_depth_whatever_the_training_depth_curriculum():
+    # a checkpoint trained with shallow gaps at low levels (0.1-0.2 m at TL 0) is evaluated on the paper's
+    # 1.5-1.8 m pits at every level, TL 0 included; the gap widths stay the checkpoint's
+    from envs.config import EnvCfg
+    from robots.configclass import to_dict
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    trained = to_dict(EnvCfg())
+    trained["terrain"]["gap"]["depth"] = {"low": [0.1, 1.4], "high": [0.2, 1.6]}
+    trained["terrain"]["gap"]["width"] = {"low": [0.1, 0.4], "high": [0.2, 0.5]}
+    gap = eval_env_cfg({"env": trained}, EvalCfg()).terrain.gap
+    assert gap.depth.bounds(0.0) == (1.5, 1.8) and gap.depth.bounds(1.0) == (1.5, 1.8)
+    assert gap.width.bounds(1.0) == pytest.approx((0.5, 0.7))
+    assert trained["terrain"]["gap"]["depth"]["low"] == [0.1, 1.4]  # the checkpoint's configuration is left as it is
+
+
 def test_evaluation_runs_without_pushes_at_the_fixed_documented_command():
     # training pushes every 8 s and draws v_c from [0.5, 1.0]; the evaluation env does neither
     from envs.config import EnvCfg
