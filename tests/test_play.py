@@ -213,9 +213,9 @@ def test_evaluation_physics_threads_replace_the_checkpoints_only_when_given():
     assert trained["sim"]["num_threads"] == 1
 
 
-def test_evaluation_pits_keep_the_papers_depth_whatever_the_training_depth_curriculum():
-    # a checkpoint trained with shallow gaps at low levels (0.1-0.2 m at TL 0) is evaluated on the paper's
-    # 1.5-1.8 m pits at every level, TL 0 included; the gap widths stay the checkpoint's
+def test_evaluation_courses_keep_the_papers_features_whatever_the_training_feature_curriculum():
+    # a checkpoint trained with narrow, shallow gaps and low hurdles at low levels is evaluated on the paper's
+    # features at every level: TL 0 gaps 0.1-0.2 m wide and 1.5-1.8 m deep, TL 1 hurdles 0.2-0.4 m high
     from envs.config import EnvCfg
     from robots.configclass import to_dict
     from vbcom.evaluation.protocol import EvalCfg
@@ -223,10 +223,15 @@ def test_evaluation_pits_keep_the_papers_depth_whatever_the_training_depth_curri
 
     trained = to_dict(EnvCfg())
     trained["terrain"]["gap"]["depth"] = {"low": [0.1, 1.4], "high": [0.2, 1.6]}
-    trained["terrain"]["gap"]["width"] = {"low": [0.1, 0.4], "high": [0.2, 0.5]}
-    gap = eval_env_cfg({"env": trained}, EvalCfg()).terrain.gap
-    assert gap.depth.bounds(0.0) == (1.5, 1.8) and gap.depth.bounds(1.0) == (1.5, 1.8)
-    assert gap.width.bounds(1.0) == pytest.approx((0.5, 0.7))
+    trained["terrain"]["gap"]["width"] = {"low": [0.02, 0.58], "high": [0.05, 0.75]}
+    trained["terrain"]["hurdle"]["height"] = {"low": [0.02, 0.18], "high": [0.05, 0.35]}
+    trained["terrain"]["num_rows"] = 5
+    terrain = eval_env_cfg({"env": trained}, EvalCfg()).terrain
+    assert terrain.gap.depth.bounds(0.0) == (1.5, 1.8) and terrain.gap.depth.bounds(1.0) == (1.5, 1.8)
+    assert terrain.gap.width.bounds(0.0) == pytest.approx((0.1, 0.2))
+    assert terrain.gap.width.bounds(1.0) == pytest.approx((0.6, 0.8))
+    assert terrain.hurdle.height.bounds(1.0) == pytest.approx((0.2, 0.4))
+    assert terrain.num_rows == 5  # the grid itself stays the checkpoint's
     assert trained["terrain"]["gap"]["depth"]["low"] == [0.1, 1.4]  # the checkpoint's configuration is left as it is
 
 

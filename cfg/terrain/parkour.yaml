@@ -21,9 +21,10 @@ floor_thickness: 2.0         # m; floor boxes span z in [-2, 0], deeper than any
 friction: [1.0, 0.005, 0.0001]  # MuJoCo sliding, torsional, rolling friction of every terrain geom
 gap:                         # paper: width [0.1+0.5TL, 0.2+0.6TL] (along course), depth 1.5-1.8
   width: {low: [0.1, 0.5], high: [0.2, 0.6]}
-  depth: {low: [1.5, 0.0], high: [1.8, 0.0]}  # a depth curriculum is a --set away, e.g. low [0.1, 1.4], high
-                             # [0.2, 1.6]: 0.1-0.2 m pits at TL 0, the paper's at TL 1; evaluation always
-                             # uses the paper's depth (vbcom/evaluation/runner.py, eval_env_cfg)
+  depth: {low: [1.5, 0.0], high: [1.8, 0.0]}
+  # A feature curriculum is a --set away, e.g. width low [0.02, 0.58], high [0.05, 0.75]: 2-5 cm cracks at
+  # TL 0 (narrower than G1's 0.17 m sole, which wedges into a 0.1-0.2 m one), the paper's at TL 1.
+  # Evaluation always uses the paper's features, gaps, hurdles and obstacles (vbcom/evaluation/runner.py).
 hurdle:                      # paper: height [0.1+0.1TL, 0.2+0.2TL], thickness 0.1-0.2, width 0.8-1.0
   height: {low: [0.1, 0.1], high: [0.2, 0.2]}
   thickness: {low: [0.1, 0.0], high: [0.2, 0.0]}

@@ -20,17 +20,19 @@ import torch
 from tqdm import tqdm
 
 from envs.config import EnvCfg
-from envs.terrain.config import GapCfg
+from envs.terrain.config import TerrainCfg
 from robots.configclass import from_dict, to_dict
 from vbcom.evaluation.methods import MethodSpec, build_method
 from vbcom.evaluation.protocol import EvalCfg
 from vbcom.evaluation.recorder import SettingRecorder
 from vbcom.evaluation.report import SettingResult
 
+FEATURE_KEYS = ("gap", "hurdle", "obstacle")  # TerrainCfg sections the evaluation takes from the paper
+
 
 def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum
-    (terrain or command), the paper's gap depth at every level, no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off
+    (terrain or command), the paper's feature sizes (gaps, hurdles, obstacles) at every level, no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off
     for evaluation; the only deficiency evaluated is the perception noise of the setting), the actor
     heightmap on (the composite needs it), the protocol's episode length, one fixed speed command
     (`command_lin_vel`) and no pushes (the paper's tables are read without external disturbances).
@@ -51,10 +53,13 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     groups = env.setdefault("observations", {}).setdefault("actor_groups", ["proprio", "heightmap"])
     if "heightmap" not in groups:
         env["observations"]["actor_groups"] = list(groups) + ["heightmap"]
-    # the paper's pits (1.5-1.8 m deep at every level): a training-time depth curriculum (terrain.gap.depth)
-    # must not make the evaluation's gaps shallower, so tables of differently trained policies compare
+    # the paper's features at every level (TerrainCfg's gap, hurdle and obstacle ranges): a training-time
+    # feature curriculum (narrow or shallow gaps, low hurdles at low levels) must not make the evaluation's
+    # courses easier, so tables of differently trained policies compare
     terrain = env.setdefault("terrain", {})
-    terrain["gap"] = {**terrain.get("gap", {}), "depth": to_dict(GapCfg().depth)}
+    paper = to_dict(TerrainCfg())
+    for feature in FEATURE_KEYS:
+        terrain[feature] = paper[feature]
     if eval_cfg.physics_threads is not None:
         env["sim"] = {**env.get("sim", {}), "num_threads": int(eval_cfg.physics_threads)}
     if eval_cfg.max_episode_s is not None:  # a fixed length: no stretching to the command
