@@ -5,6 +5,7 @@ so each process (one env batch each) joins a gloo group there.
 """
 from __future__ import annotations
 
+import atexit
 import os
 from dataclasses import dataclass
 
@@ -53,7 +54,16 @@ def init_distributed(device: str) -> DistInfo:
         raise ValueError(f"distributed training supports cpu (gloo) and cuda (nccl) devices, got '{device}'")
     if not dist.is_initialized():
         dist.init_process_group(backend=backend, rank=info.global_rank, world_size=info.world_size)
+        atexit.register(leave_process_group)
     return info
+
+
+def leave_process_group() -> None:
+    """Destroy the process group before the interpreter exits. Left to the C++ teardown, gloo's threads
+    sometimes aborted a rank at exit ("terminate called without an active exception"), after training had
+    finished: a run that succeeded then exited with SIGABRT (1 of 6 two-process test runs)."""
+    if dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
 
 
 def device_for_rank(device: str) -> str:

@@ -32,10 +32,11 @@ FEATURE_KEYS = ("gap", "hurdle", "obstacle")  # TerrainCfg sections the evaluati
 
 def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     """The checkpoint's env configuration with evaluation settings: eval-mode perception, no curriculum
-    (terrain or command), the paper's feature sizes (gaps, hurdles, obstacles) at every level, no training noise on the proprioception (envs.observations.ProprioNoiseCfg: off
-    for evaluation; the only deficiency evaluated is the perception noise of the setting), the actor
-    heightmap on (the composite needs it), the protocol's episode length, one fixed speed command
-    (`command_lin_vel`) and no pushes (the paper's tables are read without external disturbances).
+    (terrain or command), the paper's feature sizes (gaps, hurdles, obstacles) at every level, no training
+    noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the only deficiency
+    evaluated is the perception noise of the setting), the actor heightmap on (the composite needs it), the
+    protocol's episode length, one fixed speed command (`command_lin_vel`) and no pushes (the paper's
+    tables are read without external disturbances).
 
     What stays randomised, from the repeat's seed: the startup domain randomisation (friction, added mass,
     CoM offset), motor strength at each reset when configured, the spawn noise (init_state) and the
