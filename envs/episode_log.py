@@ -11,6 +11,11 @@ is left out, so TensorBoard does not draw zeros that were never measured):
 - `Parkour/fall_rate_<type>`: share of those episodes that ended by a failure
 - `Parkour/fail_share_<cause>`: share of all ended episodes ended by that failure termination
   (`envs.terminations.FAILURES`: fall, roll, pitch, gap; several can fire on one step)
+
+and, every step, over all robots (not only the ended ones, which over-represent the failing):
+- `Parkour/terrain_level_<type>`: mean terrain level TL of the robots on `<type>` courses. The mean
+  `Parkour/terrain_level` of G1 vision sat at 0.18-0.20 for thousands of iterations; this shows which
+  type holds it there (a type whose robots all fail stays on the lowest rows).
 """
 from __future__ import annotations
 
@@ -34,3 +39,11 @@ def per_type_entries(type_ids: torch.Tensor, type_names: list[str], goals_fracti
 def failure_cause_entries(parts: dict[str, torch.Tensor], done_ids: torch.Tensor) -> dict[str, torch.Tensor]:
     """`parts` {cause: (N,) bool} of this step, `done_ids` the E ended episodes -> share of E per cause."""
     return {f"Parkour/fail_share_{name}": mask[done_ids].float().mean() for name, mask in parts.items()}
+
+
+def level_per_type_entries(type_ids: torch.Tensor, type_names: list[str], levels: torch.Tensor) -> dict[str, torch.Tensor]:
+    """`type_ids` (N,) index into `type_names` for all N robots, `levels` (N,) their TL -> mean TL per type."""
+    counts = torch.bincount(type_ids, minlength=len(type_names))
+    sums = torch.zeros(len(counts), device=levels.device).index_add_(0, type_ids, levels.float())
+    return {f"Parkour/terrain_level_{type_names[t]}": sums[t] / count
+            for t, count in enumerate(counts.tolist()) if count}

@@ -46,7 +46,7 @@ from envs.backend import make_backend
 from envs.commands import GoalCommands
 from envs.config import EnvCfg
 from envs.domain_rand import DomainRandomizer
-from envs.episode_log import failure_cause_entries, per_type_entries
+from envs.episode_log import failure_cause_entries, level_per_type_entries, per_type_entries
 from envs.episode_metrics import EpisodeMetrics
 from envs.late_obstacles import LateObstacleMixin
 from envs.observations import ObservationBuilder
@@ -289,6 +289,8 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
                "Parkour/regularisation_below_floor_share": self.reward_computer.last_below_floor.float().mean()}
         if self.reg_curriculum is not None:
             log["Parkour/regularisation_scale"] = torch.tensor(self.reg_curriculum.scale)
+        log.update(level_per_type_entries(self._col_type_ids[self.terrain_cols], self._col_type_names,
+                                          self.terrain_levels))
         done_ids = dones.nonzero(as_tuple=False).flatten()
         if len(done_ids) > 0:
             ep = self.metrics.finish(

@@ -174,6 +174,9 @@ def test_robot_over_a_gap_falls_in_and_terminates(g1):
     log = extras["log"]
     assert float(log["Parkour/fall_rate_gap"]) == 1.0 and float(log["Parkour/goals_reached_gap"]) == 0.0
     assert float(log["Parkour/fail_share_gap"]) == 1.0
+    # every robot's level by type (TL 1 in this evaluation; no robot on any other type)
+    assert {k: float(v) for k, v in log.items() if k.startswith("Parkour/terrain_level_")} == {
+        "Parkour/terrain_level_gap": 1.0}
     assert set(k for k in log if k.startswith("Parkour/fail_share_")) == {
         f"Parkour/fail_share_{c}" for c in ("fall", "roll", "pitch", "gap")}
     # it fell ~1.1 m (0.8 m standing + 0.3 m below the floor): free fall takes sqrt(2 * 1.1 / g) = 0.47 s

@@ -246,3 +246,22 @@ def test_a_file_over_the_size_limit_is_refused(runs, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="over the 1,000-byte limit of a shipped checkpoint"):
         shipping.write_slim(runs["blind"], tmp_path / "blind.pt")
     assert not (tmp_path / "blind.pt").exists()
+
+
+def test_the_learning_curve_reads_the_terrain_level_of_each_course_type(runs):
+    # the tiny run logged every step's mean TL per type; rsl-rl writes one mean per iteration
+    from vbcom.model_card import read_scalars
+
+    scalars = read_scalars([runs["vision"].parent], ITERS)
+    by_type = {k: s for k, s in scalars.items() if k.startswith("terrain_level_") and s}
+    assert by_type, "no per-type terrain level in the run's event files"
+    for name, series in by_type.items():
+        assert sorted(series) == list(range(ITERS)), name
+        assert all(0.0 <= v <= 1.0 for v in series.values()), name
+
+
+def test_running_mean_of_the_per_type_curves():
+    from vbcom.model_card import running_mean
+
+    assert running_mean([1.0, 3.0, 5.0, 7.0], 2) == [1.0, 2.0, 4.0, 6.0]
+    assert running_mean([2.0, 4.0], 10) == [2.0, 3.0]

@@ -27,7 +27,11 @@ TAGS = {"reward": "Train/mean_reward", "episode_length": "Train/mean_episode_len
         "terrain_level": "Parkour/terrain_level", "goals": "Parkour/goals_reached",
         "success": "Parkour/success_rate", "fps": "Perf/total_fps", "collect": "Perf/collection_time",
         "learn": "Perf/learning_time"}
-CURVES = (("reward", "mean reward"), ("goals", "goals reached (%)"), ("terrain_level", "terrain level (row)"),
+# the per-type breakdown (envs/episode_log.py), drawn thinly beside the means where a run logged it
+COURSE_TYPES = ("flat", "gap", "hurdle", "obstacle")
+TAGS.update({f"goals_{k}": f"Parkour/goals_reached_{k}" for k in COURSE_TYPES})
+TAGS.update({f"terrain_level_{k}": f"Parkour/terrain_level_{k}" for k in COURSE_TYPES})
+CURVES = (("reward", "mean reward"), ("goals", "goals reached (%)"), ("terrain_level", "terrain level (TL)"),
           ("episode_length", "mean episode length (steps)"))
 RUN_OPTIONS = (("num_envs", "--num-envs"), ("seed", "--seed"), ("device", "--device"))
 
@@ -153,8 +157,20 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
     return card, scalars
 
 
+def running_mean(values: list[float], window: int) -> list[float]:
+    """Mean of each value and up to `window - 1` before it (the first ones average what there is)."""
+    out, total = [], 0.0
+    for i, v in enumerate(values):
+        total += v
+        if i >= window:
+            total -= values[i - window]
+        out.append(total / min(i + 1, window))
+    return out
+
+
 def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str) -> Path:
-    """The learning curve (reward, goals, terrain level, episode length against iteration), a small PNG."""
+    """The learning curve (reward, goals, terrain level, episode length against iteration), a small PNG;
+    goals and terrain level also per course type where the run logged them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -165,9 +181,16 @@ def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: st
         series = scalars.get(name, {})
         scale = 100.0 if name == "goals" else 1.0
         if series:
-            ax.plot(list(series), [scale * v for v in series.values()], lw=1)
+            ax.plot(list(series), [scale * v for v in series.values()], lw=1, color="black", label="all")
         else:
             ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+        by_type = [(k, scalars.get(f"{name}_{k}", {})) for k in COURSE_TYPES]
+        if any(s for _, s in by_type):
+            for k, s in by_type:
+                if s:  # a few episodes per type end per iteration: a running mean keeps the line readable
+                    ax.plot(list(s), [scale * v for v in running_mean(list(s.values()), FINAL_WINDOW)],
+                            lw=0.8, label=f"{k} (mean of {FINAL_WINDOW})")
+            ax.legend(fontsize=5, ncol=3, loc="upper left")
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
