@@ -82,11 +82,14 @@ def test_card_facts_come_from_the_logs_and_configuration(shipped):
     assert card["iterations"] == ITERS and card["logged_iterations"] == ITERS
     assert card["samples"] == ITERS * STEPS * ENVS
     assert card["machine"] == "test machine" and card["terrain"] == "parkour" and card["terrain_rows"] == 2
-    assert 0 <= card["terrain_level_final"] <= 1 and card["tl_final"] == pytest.approx(card["terrain_level_final"])
+    assert 0 <= card["terrain_level_final"] <= 1  # the logged level is a TL, whatever the number of rows
     assert 0 < card["wall_clock_hours"] < 1
     readme = (shipped.parent / "README.md").read_text()
     for role in ("vision", "blind"):
         assert f"## g1 {role} (`g1/{role}.pt`)" in readme and f"](g1/{role}_curve.png)" in readme
+    tl = card["terrain_level_final"]
+    assert (f"| terrain level reached (mean TL, last 50 iterations) | {tl:.2f} (mean row {tl:.1f} of 0-1); "
+            f"highest mean TL {card['terrain_level_max']:.2f} |") in readme
     assert f"| iterations | {ITERS} |" in readme and f"| samples (env steps) | {ITERS * STEPS * ENVS} |" in readme
 
 

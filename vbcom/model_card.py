@@ -148,7 +148,6 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "machine": machine or machine_description(), "device": config["run"]["device"],
         "num_envs": config["run"]["num_envs"], "terrain": config["run"]["terrain"], "terrain_rows": rows,
         "terrain_level_final": level, "terrain_level_max": max(scalars["terrain_level"].values(), default=None),
-        "tl_final": level / (rows - 1) if level is not None and rows > 1 else None,
         "goals_pct_final": _final(scalars["goals"], 100.0), "success_pct_final": _final(scalars["success"], 100.0),
         "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
         "init_from": ckpt["meta"].get("init_from"), "shipped_at": time.strftime("%Y-%m-%d %H:%M"),
@@ -224,10 +223,12 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
                                                      if hours is not None else "")),
             ("machine", f"{card['machine']}; device {card['device']}, {card['num_envs']} envs"),
             ("terrain", f"{card['terrain']}, {card['terrain_rows']} curriculum rows"),
-            (f"terrain level reached (mean row, last {FINAL_WINDOW} iterations)",
-             _num(card["terrain_level_final"], ".2f") + (f" (TL = {card['tl_final']:.2f}); highest mean row "
-                                                         f"{card['terrain_level_max']:.2f}" if card["tl_final"]
-                                                         is not None else "")),
+            (f"terrain level reached (mean TL, last {FINAL_WINDOW} iterations)",
+             # Parkour/terrain_level is the mean TL in [0, 1] (envs/parkour_env.py), not a row index
+             _num(card["terrain_level_final"], ".2f") + (f" (mean row {card['terrain_level_final'] * (card['terrain_rows'] - 1):.1f}"
+                                                         f" of 0-{card['terrain_rows'] - 1}); "
+                                                         f"highest mean TL {card['terrain_level_max']:.2f}"
+                                                         if card["terrain_level_final"] is not None else "")),
             (f"goals reached (last {FINAL_WINDOW} iterations)", _num(card["goals_pct_final"], ".1f", " %")),
             (f"courses completed (last {FINAL_WINDOW} iterations)", _num(card["success_pct_final"], ".1f", " %")),
             (f"mean reward (last {FINAL_WINDOW} iterations)", _num(card["reward_final"], ".2f")),
