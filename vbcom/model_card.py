@@ -208,6 +208,14 @@ def _num(value, fmt: str, unit: str = "") -> str:
     return "not logged" if value is None else f"{value:{fmt}}{unit}"
 
 
+def _level_text(card: dict) -> str:
+    """Parkour/terrain_level is the mean TL in [0, 1] (envs/parkour_env.py), not a row index."""
+    tl, top = card["terrain_level_final"], card["terrain_rows"] - 1
+    if tl is None:
+        return _num(tl, ".2f")
+    return f"{tl:.2f} (mean row {tl * top:.1f} of 0-{top}); highest mean TL {card['terrain_level_max']:.2f}"
+
+
 def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
     card, guard = meta.get("card") or {}, meta.get("guard")
     rel = folder.relative_to(root)
@@ -223,12 +231,7 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
                                                      if hours is not None else "")),
             ("machine", f"{card['machine']}; device {card['device']}, {card['num_envs']} envs"),
             ("terrain", f"{card['terrain']}, {card['terrain_rows']} curriculum rows"),
-            (f"terrain level reached (mean TL, last {FINAL_WINDOW} iterations)",
-             # Parkour/terrain_level is the mean TL in [0, 1] (envs/parkour_env.py), not a row index
-             _num(card["terrain_level_final"], ".2f") + (f" (mean row {card['terrain_level_final'] * (card['terrain_rows'] - 1):.1f}"
-                                                         f" of 0-{card['terrain_rows'] - 1}); "
-                                                         f"highest mean TL {card['terrain_level_max']:.2f}"
-                                                         if card["terrain_level_final"] is not None else "")),
+            (f"terrain level reached (mean TL, last {FINAL_WINDOW} iterations)", _level_text(card)),
             (f"goals reached (last {FINAL_WINDOW} iterations)", _num(card["goals_pct_final"], ".1f", " %")),
             (f"courses completed (last {FINAL_WINDOW} iterations)", _num(card["success_pct_final"], ".1f", " %")),
             (f"mean reward (last {FINAL_WINDOW} iterations)", _num(card["reward_final"], ".2f")),
