@@ -3,8 +3,8 @@
 Why: a policy that has learnt to stand facing the goal earns the yaw reward in full and a shuffle forward
 earns little of the goal-velocity reward at v_c in [0.5, 1.0] (min(<d, v>, v_c) / v_c: 0.1 m/s of progress
 is 10-20 % of it). At slow commands the same shuffle earns 2-5x more, so the signal that pays for moving
-is denser there. G1 vision from iteration 2,300, 200 iterations each (README "Training the shipped
-policies"): v_c in [0.2, 0.5] raised the mean speed from 0.215 to 0.291 m/s and the goals from 1.9 % to
+is denser there. G1 vision from iteration 2,300, 200 iterations each (docs/training_log.md, the
+slow-command pair): v_c in [0.2, 0.5] raised the mean speed from 0.215 to 0.291 m/s and the goals from 1.9 % to
 4.5 % of a course.
 
 How: v_c is drawn from a range that moves from `start_range` to the configured `lin_vel_range` in steps

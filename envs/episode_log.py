@@ -2,8 +2,8 @@
 
 Why: the mean goals and fall rate over every course hide *where* and *how* robots fail. G1 vision at
 TL 0 reached 87 % of the goals on flat courses and 8 % on gaps; in training nearly every gap episode
-failed, by a roll or a low pelvis and never by the pit termination (README, "Training the shipped
-policies", 2026-12-17). These entries show that on the curve.
+failed, by a roll or a low pelvis and never by the pit termination (docs/training_log.md,
+2026-12-17 early). These entries show that on the curve.
 
 Entries (each a mean over the ended episodes it names; a type or cause with no ended episode this step
 is left out, so TensorBoard does not draw zeros that were never measured):

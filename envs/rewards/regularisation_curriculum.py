@@ -5,7 +5,7 @@ at -0.5 x the step's positive task reward. A policy whose penalties lie far belo
 them: a penalty it halves still sits on the floor, so no gradient asks for smaller ones. The G1 runs
 before this curriculum had 100 % of their steps floored from iteration ~400 on, and vision 6,475's
 deterministic actions changed by |a_t - a_{t-1}|^2 = 30 per step (ankle pitch targets jumping 0.7 rad in
-20 ms; README "Training the shipped policies", night). Hwangbo et al. (2019) weight the cost terms by a
+20 ms; docs/training_log.md, 2026-12-16 night). Hwangbo et al. (2019) weight the cost terms by a
 curriculum factor that grows to 1 for the same reason: a fresh policy cannot satisfy the full costs and
 learns nothing from them.
 
