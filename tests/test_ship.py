@@ -252,15 +252,17 @@ def test_a_file_over_the_size_limit_is_refused(runs, tmp_path, monkeypatch):
 
 
 def test_the_learning_curve_reads_the_terrain_level_of_each_course_type(runs):
-    # the tiny run logged every step's mean TL per type; rsl-rl writes one mean per iteration
-    from vbcom.model_card import read_scalars
+    # SMALL's grid has one column per type and the 8 robots are spread 2 per column, which never changes
+    # in training: every step's mean TL over all robots is the mean of the four per-type means, and so is
+    # rsl-rl's per-iteration mean of the steps
+    from vbcom.model_card import COURSE_TYPES, read_scalars
 
     scalars = read_scalars([runs["vision"].parent], ITERS)
-    by_type = {k: s for k, s in scalars.items() if k.startswith("terrain_level_") and s}
-    assert by_type, "no per-type terrain level in the run's event files"
-    for name, series in by_type.items():
-        assert sorted(series) == list(range(ITERS)), name
-        assert all(0.0 <= v <= 1.0 for v in series.values()), name
+    by_type = [scalars[f"terrain_level_{k}"] for k in COURSE_TYPES]
+    for series in by_type:
+        assert sorted(series) == list(range(ITERS)) and all(0.0 <= v <= 1.0 for v in series.values())
+    for it, overall in scalars["terrain_level"].items():
+        assert sum(s[it] for s in by_type) / 4 == pytest.approx(overall, abs=1e-6), it
 
 
 def test_running_mean_of_the_per_type_curves():
