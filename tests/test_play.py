@@ -53,6 +53,15 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
     assert all(float(r["action_rate"]) >= 0.0 for r in rows)  # smoothness column (recorder test below)
     table = (a / "table.md").read_text()
     assert "| 100% noise | VB-Com |" in table and "| Goals Completed(%) |" in table
+    # how VB-Com used its policies: the CSV's per-setting values (one terrain, noise type and repeat per
+    # level here) are the switching table's rows; single policies have none
+    assert "## VB-Com switching" in table
+    for r in rows:
+        share = float(r["vision_steps"])
+        assert (0.0 <= share <= 100.0) if r["method"] == "VB-Com" else np.isnan(share)
+        if r["method"] == "VB-Com":
+            level = "0% noise" if r["level"] == "0.0" else "100% noise"
+            assert f"| {level} | VB-Com | {share:.2f} ± 0.00 | {float(r['switches_per_episode']):.2f} ± 0.00 |" in table
     play.main(_args(checkpoints, tmp_path / "b"))
     first = json.loads((a / "results.json").read_text())["settings"]
     second = json.loads((tmp_path / "b" / "results.json").read_text())["settings"]

@@ -17,6 +17,7 @@ from typing import Optional
 import numpy as np
 
 from vbcom.evaluation.recorder import ACTION_RATE_KEY, pool
+from vbcom.evaluation.switch_stats import SWITCH_STATS, SWITCH_TITLES, pooled_switch_stats, switch_stats
 from vbcom.metrics import METRICS, aggregate, setting_metrics
 
 METRIC_TITLES = {
@@ -85,6 +86,26 @@ def ablation_table(results: list[SettingResult], num_goals: int, title: str) -> 
     return "\n".join(lines)
 
 
+def switching_table(results: list[SettingResult]) -> Optional[str]:
+    """How the composites used vision and blind (vbcom.evaluation.switch_stats), one row per noise level
+    and variant, pooled per repeat over noise types and terrains, then mean +- std over repeats; None
+    when no result has a switching trace (no VB-Com method was run)."""
+    traced = [r for r in results if r.trace is not None]
+    if not traced:
+        return None
+    groups: dict = defaultdict(lambda: defaultdict(list))
+    for r in traced:
+        groups[(r.level, r.label)][r.repeat].append(r)
+    lines = ["| Noise Level | Method | " + " | ".join(SWITCH_TITLES[k] for k in SWITCH_STATS) + " |",
+             "|" + "---|" * (len(SWITCH_STATS) + 2)]
+    for (level, label), by_repeat in sorted(groups.items(), key=lambda kv: (kv[0][0] is None, kv[0][0] or 0.0)):
+        per_repeat = [pooled_switch_stats([r.trace for r in rs], [r.arrays["failed"] for r in rs])
+                      for _, rs in sorted(by_repeat.items())]
+        stats = aggregate(per_repeat)
+        lines.append(f"| {_level_name(level)} | {label} | " + " | ".join(_fmt(stats[k]) for k in SWITCH_STATS) + " |")
+    return "\n".join(lines)
+
+
 def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]:
     """One row per setting (terrain x noise x level x repeat) with its six metrics and the action rate."""
     rows = []
@@ -97,6 +118,11 @@ def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]
         rate = r.arrays.get(ACTION_RATE_KEY)
         finite = rate is not None and np.isfinite(rate).any()
         row["action_rate"] = float(np.nanmean(rate)) if finite else float("nan")
+        # VB-Com only (NaN for a single policy): how it used vision and blind (switch_stats.py)
+        if r.trace is not None:
+            row.update(switch_stats(r.trace["use_vision"] > 0.5, r.trace["active"], r.arrays["failed"]))
+        else:
+            row.update({k: float("nan") for k in SWITCH_STATS})
         rows.append(row)
     return rows
 
@@ -117,6 +143,12 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
             parts += ["## Table I (pooled over noise types and terrains)", "", table_one(results, num_goals), ""]
             for n in noises:
                 parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
+    switching = switching_table(results)
+    if switching is not None:
+        parts += ["## VB-Com switching (pooled over noise types and terrains)", "",
+                  "Not in the paper's tables: the share of steps acted by the vision policy, the switches per "
+                  "episode, and of the failed episodes the share whose last step the vision policy acted "
+                  "(vbcom/evaluation/switch_stats.py).", "", switching, ""]
     paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
     paths["table"].write_text("\n".join(parts))
     rows = per_setting_rows(results, num_goals)

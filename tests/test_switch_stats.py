@@ -1,0 +1,39 @@
+"""How VB-Com used its two policies (vbcom/evaluation/switch_stats.py), on scripted traces counted by hand."""
+import math
+
+import numpy as np
+import pytest
+
+from vbcom.evaluation.switch_stats import pooled_switch_stats, switch_stats
+
+T, F = True, False
+
+
+def test_scripted_trace():
+    # robot 0: 4 active steps V V B V (2 switches), failed under vision. Robot 1: 2 active steps B B, failed
+    # under blind; its steps after the episode (auto-reset, vision again) must not count
+    use_vision = np.array([[T, F], [T, F], [F, T], [T, T]])
+    active = np.array([[T, T], [T, T], [T, F], [T, F]])
+    out = switch_stats(use_vision, active, np.array([T, T]))
+    assert out["vision_steps"] == pytest.approx(100 * 3 / 6)
+    assert out["switches_per_episode"] == pytest.approx((2 + 0) / 2)
+    assert out["fails_under_vision"] == pytest.approx(50.0)
+
+
+def test_no_failure_gives_nan_share_and_bad_shapes_are_refused():
+    out = switch_stats(np.array([[T], [T]]), np.array([[T], [T]]), np.array([F]))
+    assert out["vision_steps"] == 100.0 and out["switches_per_episode"] == 0.0
+    assert math.isnan(out["fails_under_vision"])
+    with pytest.raises(ValueError, match="one shape"):
+        switch_stats(np.ones((3, 2), bool), np.ones((2, 2), bool), np.zeros(2, bool))
+    with pytest.raises(ValueError, match="at least one active step"):
+        switch_stats(np.ones((2, 1), bool), np.zeros((2, 1), bool), np.zeros(1, bool))
+
+
+def test_pooling_pads_the_shorter_setting_with_inactive_steps():
+    a = {"use_vision": np.array([[1.0], [0.0], [0.0]]), "active": np.array([[T], [T], [T]])}  # 1 of 3, 1 switch
+    b = {"use_vision": np.array([[1.0]]), "active": np.array([[T]])}  # 1 of 1, failed under vision
+    out = pooled_switch_stats([a, b], [np.array([F]), np.array([T])])
+    assert out["vision_steps"] == pytest.approx(100 * 2 / 4)
+    assert out["switches_per_episode"] == pytest.approx(0.5)
+    assert out["fails_under_vision"] == pytest.approx(100.0)

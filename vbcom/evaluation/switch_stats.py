@@ -1,0 +1,52 @@
+"""How the VB-Com composite used its two policies in one setting: pure functions of the recorded trace.
+
+Not metrics of the paper's Table I, but what explains them: the paper reads its 100 % rows as VB-Com
+"switching to the blind policy more often", and whether a composite fails while the vision action is
+acting (the switch came too late) or the blind one (it could not recover) says which part to improve.
+
+Inputs (numpy): `use_vision` (S, N) bool, the action sent at each step was the vision policy's;
+`active` (S, N) bool, the step belongs to the episode; `failed` (N,) bool, the episode ended by failure.
+- vision steps (%) = 100 * vision-acting active steps / active steps, pooled over the setting's episodes;
+- switches per episode = mean over episodes of the changes of the acting policy between consecutive
+  active steps;
+- fails under vision (%) = 100 * failed episodes whose last step was acted by the vision policy / failed
+  episodes; NaN when no episode failed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision")
+SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
+                 "fails_under_vision": "Fails under Vision(%)"}
+
+
+def switch_stats(use_vision, active, failed) -> dict[str, float]:
+    use_vision = np.asarray(use_vision, dtype=bool)
+    active = np.asarray(active, dtype=bool)
+    failed = np.asarray(failed, dtype=bool)
+    if use_vision.shape != active.shape:
+        raise ValueError(f"use_vision {use_vision.shape} and active {active.shape} must have one shape (S, N)")
+    steps = active.sum(axis=0)
+    if (steps == 0).any():
+        raise ValueError("every episode needs at least one active step")
+    changed = (use_vision[1:] != use_vision[:-1]) & active[1:] & active[:-1]
+    last = steps - 1  # an episode's active steps are its first ones (recorder.SettingRecorder)
+    at_end = use_vision[last, np.arange(use_vision.shape[1])]
+    return {
+        "vision_steps": float(100.0 * (use_vision & active).sum() / active.sum()),
+        "switches_per_episode": float(changed.sum(axis=0).mean()),
+        "fails_under_vision": float(100.0 * at_end[failed].mean()) if failed.any() else float("nan"),
+    }
+
+
+def pooled_switch_stats(traces: list[dict], failed: list[np.ndarray]) -> dict[str, float]:
+    """`switch_stats` over the episodes of several settings (traces of different lengths padded inactive)."""
+    steps = max(t["use_vision"].shape[0] for t in traces)
+
+    def pad(a):
+        return np.concatenate([a, np.zeros((steps - a.shape[0], a.shape[1]), dtype=a.dtype)], axis=0)
+
+    use_vision = np.concatenate([pad(np.asarray(t["use_vision"]) > 0.5) for t in traces], axis=1)
+    active = np.concatenate([pad(np.asarray(t["active"], dtype=bool)) for t in traces], axis=1)
+    return switch_stats(use_vision, active, np.concatenate(failed))
