@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, help="VB-Com threshold alpha (default 0.5)")
     p.add_argument("--no-threshold", action="store_true", help="VB-Com without G_th")
     p.add_argument("--max-joint-speed", type=float, help="VB-Com joint-speed guard, rad/s")
+    p.add_argument("--hold", choices=["both", "blind"], help="which switches hold for the period T: both "
+                   "(default) or only a switch to blind (vbcom/switching.py)")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
@@ -133,6 +135,8 @@ def _rule(args) -> dict:
         rule["alpha"] = args.alpha
     if args.max_joint_speed is not None:
         rule["max_joint_speed"] = args.max_joint_speed
+    if args.hold is not None:
+        rule["hold"] = args.hold
     return rule
 
 

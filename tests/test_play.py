@@ -421,3 +421,16 @@ def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episod
     np.testing.assert_allclose(rec.mean_action_rate(), [5 / 3, 9.0])
     assert rec.arrays()[ACTION_RATE_KEY].shape == (2,)
     assert SettingRecorder(2).mean_action_rate() is None
+
+
+def test_hold_option_reaches_the_switching_rule(checkpoints):
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.methods import build_method
+    from vbcom.evaluation.protocol import load_eval_cfg
+
+    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
+    cfg = load_eval_cfg("cfg/eval/smoke.yaml")
+    for extra, hold_vision in (((), True), (("--hold", "blind"), False)):
+        args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
+        spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
+        assert build_method(spec, shared, 2).policy.rule.hold_vision is hold_vision

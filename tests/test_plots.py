@@ -71,3 +71,45 @@ def test_one_noise_type_gives_one_table(tmp_path):
     two = [_result("VB-Com", 1.0, noise=n) for n in ("forward", "gaussian")]
     write_reports(two, tmp_path, num_goals=8, header="# t")
     assert (tmp_path / "table.md").read_text().count("| Noise Level |") == 3  # pooled + one per type
+
+
+def _traced(steps=60, n=3):
+    """A VB-Com result at 100 % noise: episode 0 switches often but never collides; episode 1 collides at
+    step 10 under vision, goes blind at 12 and reaches a goal at 30; episode 2 collides at 20 under vision,
+    goes blind at 22, fails and reaches no goal after."""
+    use_vision = np.ones((steps, n))
+    use_vision[5:8, 0] = use_vision[15:18, 0] = use_vision[25:28, 0] = 0.0
+    use_vision[12:40, 1] = 0.0
+    use_vision[22:, 2] = 0.0
+    collision = np.zeros((steps, n), bool)
+    collision[10:13, 1] = collision[20:22, 2] = True
+    goals = np.zeros((steps, n))
+    goals[30:, 1] = 1
+    goals[5:, 2] = 1
+    active = np.ones((steps, n), bool)
+    active[40:, 2] = False
+    failed = np.array([False, False, True])
+    arrays = {"reward": np.zeros((steps, n)), "goals": goals, "collision": collision, "speed": np.zeros((steps, n)),
+              "active": active, "failed": failed}
+    trace = {"g_v": np.zeros((steps, n)), "g_b": np.zeros((steps, n)), "g_v_smooth": np.zeros((steps, n)),
+             "g_th": np.zeros((steps, n)), "use_vision": use_vision, "active": active}
+    return SettingResult(label="VB-Com", kind="vbcom", terrain="hurdle", noise="forward", level=1.0, repeat=0,
+                         arrays=arrays, trace=trace)
+
+
+def test_returns_figure_shows_a_collision_answered_by_a_switch_and_a_recovery(tmp_path, captured):
+    r = _traced()
+    assert plots.collision_responses(r.trace, r.arrays) == [(1, 10, 12, True), (2, 20, 22, False)]
+    window, title = plots.pick_trace([r], steps=30)
+    assert title.endswith("episode 1") and window["start"] == 10 - 30 // 3 and window["hit"] == 10
+    assert window["collision"].tolist() == [False] * 10 + [True] * 3 + [False] * 17
+    plots.plot_returns([r], tmp_path / "returns.png", steps=30, dt=0.02)
+    assert "collision at 0.20 s, switch to blind at 0.24 s, then a goal" in captured[0].axes[0].get_title()
+    plt.close("all")
+
+
+def test_returns_figure_without_an_answered_collision_takes_the_episode_with_most_switches(tmp_path):
+    r = _traced()
+    r.arrays["collision"][:] = False
+    window, title = plots.pick_trace([r], steps=30)
+    assert title.endswith("episode 0") and window["hit"] is None and window["start"] == 0  # blind from step 5

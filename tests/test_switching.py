@@ -30,6 +30,22 @@ def test_sharp_drop_switches_to_blind_holds_for_period_and_recovers():
     assert choice == [V] * 10 + [B, B, B] + [V] * 7
 
 
+def test_hold_blind_lets_a_second_collision_right_after_a_return_to_vision_switch_at_once():
+    # collisions at steps 10 and 14: after the first, blind holds 10..12 and vision returns at 13
+    gv = [10.0] * 10 + [6.0] + [10.0] * 3 + [6.0] + [10.0] * 5
+    gb = [9.0] * 10 + [5.0] + [9.0] * 3 + [5.0] + [9.0] * 5
+    both = _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0), gv, gb)
+    blind = _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold="blind"), gv, gb)
+    # both: the return to vision at 13 holds 13..15, so the collision at 14 is not answered (step 15 wants
+    # vision again: smoothed G_v = (10,10,10,6,10) -> 9.2 > 9 > G_th = mean(9,9,9,9,5) - 0.5 = 7.7).
+    assert both == [V] * 10 + [B] * 3 + [V] * 7
+    # blind: step 14 switches at once (G_th = 9 - 0.5 = 8.5 > 5) and holds 14..16; vision again at 17
+    # (smoothed G_v over steps 13..17 = (10,6,10,10,10) -> 9.2 > 9 > G_th = mean(9,9,5,9,9) - 0.5 = 7.7).
+    assert blind == [V] * 10 + [B] * 3 + [V] + [B] * 3 + [V] * 3
+    with pytest.raises(ValueError, match="unknown hold 'vision'; valid"):
+        SwitchCfg(hold="vision")
+
+
 def test_longer_period_holds_longer():
     rule = SwitchRule(1, window=5, alpha=0.5, period=6, max_joint_speed=10.0)
     assert _run(rule, GV, GB) == [V] * 10 + [B] * 6 + [V] * 4

@@ -62,23 +62,62 @@ def pretty_tag(tag: str) -> str:
     return f"{name} loss" if group.lower() == "loss" else name
 
 
+RESPONSE_STEPS = 25  # a switch to blind at most this many steps (0.5 s) after a collision answers it
+
+
+def collision_responses(trace: dict, arrays: dict) -> list[tuple[int, int, int, bool]]:
+    """(episode, collision step, switch step, recovered) of every collision met while the vision policy
+    acted (the first step of a run of collision steps) that the composite answered by switching to blind
+    within RESPONSE_STEPS steps; recovered: a goal was reached after the switch and the episode did not
+    end in a failure."""
+    events = []
+    use_vision = np.asarray(trace["use_vision"]) > 0.5
+    active = np.asarray(trace["active"], dtype=bool)
+    collision = np.asarray(arrays["collision"], dtype=bool) & active
+    for env in range(use_vision.shape[1]):
+        length = int(active[:, env].sum())
+        u, c = use_vision[:length, env], collision[:length, env]
+        starts = np.flatnonzero(c & ~np.concatenate([[False], c[:-1]]) & u)
+        to_blind = np.flatnonzero(~u[1:] & u[:-1]) + 1
+        for s in starts:
+            later = to_blind[(to_blind >= s) & (to_blind <= s + RESPONSE_STEPS)]
+            if later.size:
+                goals = np.asarray(arrays["goals"])[:length, env]
+                recovered = bool(goals[-1] > goals[later[0]]) and not bool(arrays["failed"][env])
+                events.append((env, int(s), int(later[0]), recovered))
+                break  # one event per episode: its first answered collision
+    return events
+
+
 def pick_trace(results: list[SettingResult], steps: int) -> Optional[tuple[dict, str]]:
-    """A window of `steps` steps from the VB-Com episode with the most switches (highest noise level first),
-    starting shortly before its first switch to blind. None when no VB-Com trace was recorded."""
+    """A window of `steps` steps of one VB-Com episode at the highest noise level, as in the paper's figure:
+    around a collision met under the vision policy and answered by a switch to blind, preferring an
+    episode that then recovered (collision_responses). Without such an event: the episode with the most
+    switches, from shortly before its first switch to blind. None when no VB-Com trace was recorded."""
     runs = [r for r in results if r.trace is not None]
     if not runs:
         return None
-    best = max(runs, key=lambda r: (r.level or 0.0, int(np.abs(np.diff(r.trace["use_vision"], axis=0)).sum())))
+    top = max(r.level or 0.0 for r in runs)
+    runs = [r for r in runs if (r.level or 0.0) == top]
+    found = [(ev[3], -i, ev, r) for i, r in enumerate(runs) for ev in collision_responses(r.trace, r.arrays)]
+    if found:
+        _, _, (env, hit, switch, recovered), best = max(found, key=lambda f: (f[0], f[1]))
+        anchor = hit
+    else:
+        best = max(runs, key=lambda r: int(np.abs(np.diff(r.trace["use_vision"], axis=0)).sum()))
+        env = int(np.argmax(np.abs(np.diff(best.trace["use_vision"], axis=0)).sum(axis=0)))
+        length = int(best.trace["active"][:, env].sum())
+        blind_steps = np.flatnonzero(best.trace["use_vision"][:length, env] < 0.5)
+        anchor = int(blind_steps[0]) if blind_steps.size else 0
+        hit = switch = None
+        recovered = False
     tr = best.trace
-    switches = np.abs(np.diff(tr["use_vision"], axis=0)).sum(axis=0)
-    env = int(np.argmax(switches))
-    active = tr["active"][:, env]
-    length = int(active.sum())
-    blind_steps = np.flatnonzero(tr["use_vision"][:length, env] < 0.5)
-    start = max(0, int(blind_steps[0]) - steps // 3) if blind_steps.size else 0
+    length = int(tr["active"][:, env].sum())
+    start = max(0, anchor - steps // 3)
     stop = min(length, start + steps)
     window = {k: tr[k][start:stop, env] for k in ("g_v", "g_b", "g_v_smooth", "g_th", "use_vision")}
-    window["start"] = start
+    window["collision"] = np.asarray(best.arrays["collision"], dtype=bool)[start:stop, env]
+    window.update(start=start, hit=hit, switch=switch, recovered=recovered)
     title = f"{best.label}, {best.terrain}, {best.noise} noise {round(100 * (best.level or 0))}%, episode {env}"
     return window, title
 
@@ -96,10 +135,18 @@ def plot_returns(results: list[SettingResult], path: Path, steps: int, dt: float
     ax.plot(t, w["g_b"], label="G_b (blind estimator)", color="tab:orange")
     if np.isfinite(w["g_th"]).any():
         ax.plot(t, w["g_th"], label="G_th", color="tab:gray", linestyle="--")
+    if w["hit"] is not None:
+        ax.axvline(w["hit"] * dt, color="tab:red", linestyle=":", label="collision")
+        title += (f": collision at {w['hit'] * dt:.2f} s, switch to blind at {w['switch'] * dt:.2f} s"
+                  + (", then a goal" if w["recovered"] else ""))
     ax.set_ylabel("estimated return")
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=9)
     axp.step(t, w["use_vision"], where="post", color="k")
+    if w["collision"].any():  # the steps on which a non-foot link touched the terrain
+        axp.fill_between(t, 0, 1, where=w["collision"], step="post", color="tab:red", alpha=0.3,
+                         label="collision steps")
+        axp.legend(fontsize=7, loc="center right")
     axp.set_yticks([0, 1], ["blind", "vision"])
     axp.set_xlabel("time (s)")
     return _save(fig, path)

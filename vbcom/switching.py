@@ -8,6 +8,9 @@ Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot
   otherwise blind;
 - the chosen policy only changes to `wanted` when the last switch is at least `period` steps old (a switch
   at step s holds for steps s .. s+period-1) and the largest joint speed is at most `max_joint_speed`.
+  `hold` "both" (default, SPEC) holds every switch; "blind" holds only a switch to blind (the sequence of
+  blind actions the paper's period is for), so the composite may leave vision at any step: a collision
+  met just after a return to vision is answered at once instead of up to T steps later.
 Every episode starts with the vision policy, free to switch at once.
 """
 from __future__ import annotations
@@ -19,6 +22,9 @@ import torch
 from torch import nn
 
 
+HOLDS = ("both", "blind")
+
+
 @dataclass
 class SwitchCfg:
     window: int = 5  # steps, G_v smoothing window and G_th averaging window (the paper's 5)
@@ -27,8 +33,11 @@ class SwitchCfg:
     # rad/s: no switch while max_j |qd_j| exceeds this. Calibrated as the 99th percentile of the per-step
     # largest joint speed of the vision policy on the evaluation terrains (`play.py --calibrate-guard`).
     max_joint_speed: float = 10.0
+    hold: str = "both"  # both: every switch holds for the period; blind: only a switch to blind (see above)
 
     def __post_init__(self) -> None:
+        if self.hold not in HOLDS:
+            raise ValueError(f"unknown hold '{self.hold}'; valid: {list(HOLDS)}")
         if self.window < 1:
             raise ValueError(f"window must be >= 1 step, got {self.window}")
         if self.period is not None and self.period < 1:
@@ -43,10 +52,13 @@ class SwitchRule(nn.Module):
     """Stateful batched rule: `forward(g_v, g_b, joint_speed) -> use_vision (N,) bool`."""
 
     def __init__(self, num_envs: int, window: int = 5, alpha: Optional[float] = 0.5, period: int = 50,
-                 max_joint_speed: float = 10.0):
+                 max_joint_speed: float = 10.0, hold: str = "both"):
         super().__init__()
         if period < 1 or window < 1:
             raise ValueError(f"period and window must be >= 1, got period={period}, window={window}")
+        if hold not in HOLDS:
+            raise ValueError(f"unknown hold '{hold}'; valid: {list(HOLDS)}")
+        self.hold_vision = hold == "both"
         self.window = int(window)
         self.use_threshold = alpha is not None
         self.alpha = float(alpha) if alpha is not None else 0.0
@@ -100,7 +112,10 @@ class SwitchRule(nn.Module):
         if self.use_threshold:
             wanted = wanted & (g_b > g_th)
         self.since_switch.add_(1)
-        can_switch = (self.since_switch > self.period) & (joint_speed <= self.max_joint_speed)
+        held = self.since_switch <= self.period
+        if not self.hold_vision:  # a vision phase may end at any step
+            held = held & ~self.use_vision
+        can_switch = ~held & (joint_speed <= self.max_joint_speed)
         switch = can_switch & (wanted != self.use_vision)
         self.use_vision.copy_(torch.where(switch, wanted, self.use_vision))
         self.since_switch.copy_(torch.where(switch, torch.ones_like(self.since_switch), self.since_switch))
