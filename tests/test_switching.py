@@ -99,10 +99,13 @@ def test_batched_robots_are_independent_and_reset_clears_windows():
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
-def test_rule_is_scriptable_with_the_same_choices():
-    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
-    scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0))
-    assert _run(scripted, GV, GB) == _run(rule, GV, GB)
+@pytest.mark.parametrize("hold", ["both", "blind"])
+def test_rule_is_scriptable_with_the_same_choices(hold):
+    gv = GV + [6.0] + [10.0] * 5  # a second collision 11 steps after the first
+    gb = GB + [5.0] + [9.0] * 5
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold)
+    scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold))
+    assert _run(scripted, gv, gb) == _run(rule, gv, gb)
 
 
 def test_cfg_validation():
