@@ -62,7 +62,7 @@ def pretty_tag(tag: str) -> str:
     return f"{name} loss" if group.lower() == "loss" else name
 
 
-RESPONSE_STEPS = 25  # a switch to blind at most this many steps (0.5 s) after a collision answers it
+RESPONSE_STEPS = 10  # a switch to blind at most this many steps (0.2 s) after a collision answers it
 
 
 def collision_responses(trace: dict, arrays: dict) -> list[tuple[int, int, int, bool]]:
