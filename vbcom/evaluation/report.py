@@ -145,7 +145,9 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
                 parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
     switching = switching_table(results)
     if switching is not None:
-        parts += ["## VB-Com switching (pooled over noise types and terrains)", "",
+        pooled = f"noise type: {noises[0]}; pooled over terrains" if len(noises) == 1 else \
+            "pooled over noise types and terrains"
+        parts += [f"## VB-Com switching ({pooled})", "",
                   "Not in the paper's tables: the share of steps acted by the vision policy, the switches per "
                   "episode, and of the failed episodes the share whose last step the vision policy acted "
                   "(vbcom/evaluation/switch_stats.py).", "", switching, ""]
