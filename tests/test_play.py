@@ -434,3 +434,18 @@ def test_hold_option_reaches_the_switching_rule(checkpoints):
         args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
         spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
         assert build_method(spec, shared, 2).policy.rule.hold_vision is hold_vision
+
+
+def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the_goal_counts():
+    from vbcom.evaluation.recorder import pool
+
+    def rec(steps, goals):
+        return {"reward": np.ones((steps, 1)), "goals": np.array(goals, dtype=float).reshape(steps, 1),
+                "collision": np.ones((steps, 1), bool), "speed": np.ones((steps, 1)),
+                "active": np.ones((steps, 1), bool), "failed": np.array([steps == 1])}
+
+    out = pool([rec(3, [0, 1, 2]), rec(1, [1])])
+    assert out["goals"].tolist() == [[0, 1], [1, 1], [2, 1]]  # the short episode's count stays at 1
+    assert out["active"].tolist() == [[True, True], [True, False], [True, False]]
+    assert out["reward"][:, 1].tolist() == [1, 0, 0] and not out["collision"][1:, 1].any()
+    assert out["failed"].tolist() == [False, True]

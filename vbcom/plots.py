@@ -74,6 +74,7 @@ def collision_responses(trace: dict, arrays: dict) -> list[tuple[int, int, int, 
     use_vision = np.asarray(trace["use_vision"]) > 0.5
     active = np.asarray(trace["active"], dtype=bool)
     collision = np.asarray(arrays["collision"], dtype=bool) & active
+    goals = np.asarray(arrays["goals"])
     for env in range(use_vision.shape[1]):
         length = int(active[:, env].sum())
         u, c = use_vision[:length, env], collision[:length, env]
@@ -82,8 +83,8 @@ def collision_responses(trace: dict, arrays: dict) -> list[tuple[int, int, int, 
         for s in starts:
             later = to_blind[(to_blind >= s) & (to_blind <= s + RESPONSE_STEPS)]
             if later.size:
-                goals = np.asarray(arrays["goals"])[:length, env]
-                recovered = bool(goals[-1] > goals[later[0]]) and not bool(arrays["failed"][env])
+                reached = goals[later[0]:length, env]
+                recovered = bool(reached[-1] > reached[0]) and not bool(arrays["failed"][env])
                 events.append((env, int(s), int(later[0]), recovered))
                 break  # one event per episode: its first answered collision
     return events

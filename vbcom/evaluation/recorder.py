@@ -83,18 +83,20 @@ class SettingRecorder:
         return out
 
 
+def pad_steps(a: np.ndarray, steps: int, hold_last: bool = False) -> np.ndarray:
+    """(S, N) -> (steps, N): the added steps are zeros (inactive), or repeat the last row (`hold_last`:
+    cumulative counts stay at their last value)."""
+    if hold_last and a.shape[0]:
+        pad = np.repeat(a[-1:], steps - a.shape[0], axis=0)
+    else:
+        pad = np.zeros((steps - a.shape[0], a.shape[1]), dtype=a.dtype)
+    return np.concatenate([a, pad], axis=0)
+
+
 def pool(records: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Concatenate settings along the episode axis (padding shorter ones with inactive steps)."""
     steps = max(r["reward"].shape[0] for r in records)
-    out = {}
-    for key in ("reward", "goals", "collision", "speed", "active"):
-        parts = []
-        for r in records:
-            a = r[key]
-            pad = np.zeros((steps - a.shape[0], a.shape[1]), dtype=a.dtype)
-            if key == "goals" and a.shape[0]:
-                pad = np.repeat(a[-1:], steps - a.shape[0], axis=0)  # counts stay at their last value
-            parts.append(np.concatenate([a, pad], axis=0))
-        out[key] = np.concatenate(parts, axis=1)
+    out = {key: np.concatenate([pad_steps(r[key], steps, hold_last=key == "goals") for r in records], axis=1)
+           for key in ("reward", "goals", "collision", "speed", "active")}
     out["failed"] = np.concatenate([r["failed"] for r in records])
     return out

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vbcom.evaluation.recorder import pad_steps
+
 SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision")
 SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
                  "fails_under_vision": "Fails under Vision(%)"}
@@ -43,10 +45,6 @@ def switch_stats(use_vision, active, failed) -> dict[str, float]:
 def pooled_switch_stats(traces: list[dict], failed: list[np.ndarray]) -> dict[str, float]:
     """`switch_stats` over the episodes of several settings (traces of different lengths padded inactive)."""
     steps = max(t["use_vision"].shape[0] for t in traces)
-
-    def pad(a):
-        return np.concatenate([a, np.zeros((steps - a.shape[0], a.shape[1]), dtype=a.dtype)], axis=0)
-
-    use_vision = np.concatenate([pad(np.asarray(t["use_vision"]) > 0.5) for t in traces], axis=1)
-    active = np.concatenate([pad(np.asarray(t["active"], dtype=bool)) for t in traces], axis=1)
+    use_vision = np.concatenate([pad_steps(np.asarray(t["use_vision"]) > 0.5, steps) for t in traces], axis=1)
+    active = np.concatenate([pad_steps(np.asarray(t["active"], dtype=bool), steps) for t in traces], axis=1)
     return switch_stats(use_vision, active, np.concatenate(failed))
