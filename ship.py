@@ -11,7 +11,9 @@ the --logs folders, one per session of a resumed run). A shipped vision policy g
 calibrated first (`play.py --calibrate-guard`, protocol --guard-cfg) and stored in its meta, unless
 --no-guard. Then <out>/../README.md is rewritten from the cards of every shipped checkpoint. --machine
 names the machine that trained (default: this one's CPU model); --history adds what the configuration
-cannot say (a setting changed mid-run, e.g. --action-std on a resume) as a row of the role's card.
+cannot say (a setting changed mid-run, e.g. --action-std on a resume) to the history row of the role's card.
+A run resumed from a shipped file continues that file's card (vbcom.card_lineage): its iterations, samples,
+hours, curve and history carry on, and --logs need only name this run's own folders.
 Every input is checked before any file is written; a bad one ends with one line `ship.py: error: ...` and exit status 2.
 """
 from __future__ import annotations
@@ -84,6 +86,7 @@ def main(argv=None) -> dict:
         check_readable_file(args.guard_cfg, "--guard-cfg")
 
     from vbcom.checkpoint import load_checkpoint
+    from vbcom.card_lineage import join_history
     from vbcom.model_card import card_facts, plot_curve, write_readme
     from vbcom.shipping import guard_record, shipped_path, write_slim
 
@@ -110,11 +113,12 @@ def main(argv=None) -> dict:
         dest = shipped_path(out, role)
         shown = dest.resolve().relative_to(REPO) if dest.resolve().is_relative_to(REPO) else dest.resolve()
         card, scalars = card_facts(ckpt, logs[role], shown, given[role], args.machine)
-        if role in history:
-            card["history"] = history[role]
+        join_history(card, history.get(role))  # after what the resumed file's card carries
         path = write_slim(given[role], dest, card, guard if role == "vision" else None)
+        resumed = card.get("resumed_from") or {}
         curve = plot_curve(scalars, out / f"{role}_curve.png",
-                           f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples")
+                           f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples",
+                           None if resumed.get("curve_stored", True) else resumed["iterations"])
         written[role] = path
         hours = "?" if card["wall_clock_hours"] is None else f"{card['wall_clock_hours']:.2f}"
         print(f"wrote {path} ({path.stat().st_size / 2**20:.2f} MiB, iteration {card['iterations']}, "

@@ -145,6 +145,7 @@ def test_resume_from_a_slim_checkpoint_starts_fresh_optimisers(shipped, tmp_path
     runner = VBComRunner(ParkourEnv(exp.env, exp.robot, ENVS, seed=0), slim["config"], log_dir=None)
     runner.load(shipped / "vision.pt")
     assert runner.current_learning_iteration == ITERS
+    assert runner.env.terrain_rows.tolist() == slim["infos"]["env_curriculum"]["terrain_rows"]
     assert runner.alg.optimizer.state_dict()["state"] == {}
     assert runner.alg.learning_rate == slim["learning_rate"]
     actor = runner.alg.actor.state_dict()
@@ -270,3 +271,61 @@ def test_running_mean_of_the_per_type_curves():
 
     assert running_mean([1.0, 3.0, 5.0, 7.0], 2) == [1.0, 2.0, 4.0, 6.0]
     assert running_mean([2.0, 4.0], 10) == [2.0, 3.0]
+
+
+def test_a_run_resumed_from_a_shipped_file_continues_its_card(shipped, tmp_path):
+    """The logs of the sessions before the shipped file are gone (only the new run's folder is given):
+    the new card adds this run's iteration to the shipped card's totals, keeps its curve and history,
+    and the slim file carries the env's curriculum state so that the resume went on from it."""
+    prior = load_checkpoint(shipped / "vision.pt")
+    assert prior["infos"]["env_curriculum"]["terrain_rows"]  # the terrain rows travel in the slim file
+    last = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
+                       "--run-dir", str(tmp_path / "resumed"), "--resume", str(shipped / "vision.pt"), *SETS])
+    assert load_checkpoint(last)["meta"]["resumed_card"] == prior["meta"]["card"]
+    out = tmp_path / "ck" / "g1"
+    ship.main(["--vision", str(last), "--out", str(out), "--no-guard", "--machine", "other machine",
+               "--history", "vision=resumed for 1 iteration."])
+    card, was = load_checkpoint(out / "vision.pt")["meta"]["card"], prior["meta"]["card"]
+    assert (card["iterations"], card["logged_iterations"]) == (ITERS + 1, ITERS + 1)
+    assert card["samples"] == (ITERS + 1) * STEPS * ENVS
+    assert card["wall_clock_hours"] > was["wall_clock_hours"]
+    assert card["machine"] == f"test machine until iteration {ITERS}, then other machine"
+    assert card["log_dirs"] == was["log_dirs"] + [str(last.parent)]
+    assert card["resumed_from"] == {"iterations": ITERS, "shipped_at": was["shipped_at"],
+                                    "source": was["source"], "curve_stored": True}
+    assert card.get("history") == "resumed for 1 iteration."  # the shipped card had none
+    fps = card["curve"]["fps"]  # logged every iteration (no episode ends in these few steps)
+    assert fps["steps"] == [0, 1, 2] and fps["values"][:2] == was["curve"]["fps"]["values"]
+    from vbcom.model_card import read_scalars
+
+    assert fps["values"][2] == pytest.approx(read_scalars([last.parent], ITERS + 1)["fps"][ITERS])
+    readme = (out.parent / "README.md").read_text()
+    assert f"| resumed from | the file shipped {was['shipped_at']} at iteration {ITERS}" in readme
+
+
+def test_a_resumed_card_without_a_stored_curve_counts_its_totals(runs):
+    """A file shipped before cards stored curves: its totals still count, the curve starts at the resume."""
+    from vbcom.model_card import card_facts
+
+    ckpt = load_checkpoint(runs["vision"])  # iteration 2, both iterations logged in its folder
+    ckpt["meta"]["resumed_card"] = {"iterations": 1, "samples": 1000, "logged_iterations": 1,
+                                    "wall_clock_hours": 0.5, "log_dirs": ["runs/old"], "machine": "old machine",
+                                    "terrain_level_max": 1.0, "history": "old text.", "shipped_at": "then",
+                                    "source": "runs/old/model_1.pt"}
+    card, scalars = card_facts(ckpt, [runs["vision"].parent], "g1/vision.pt", runs["vision"], "test machine")
+    assert card["samples"] == 1000 + STEPS * ENVS and card["logged_iterations"] == 2
+    assert 0.5 < card["wall_clock_hours"] < 1
+    assert card["machine"] == "old machine until iteration 1, then test machine"
+    assert card["terrain_level_max"] == 1.0 and card["history"] == "old text."
+    assert card["log_dirs"] == ["runs/old", str(runs["vision"].parent)]
+    assert set(scalars["fps"]) == {1} and card["resumed_from"]["curve_stored"] is False
+
+
+def test_pack_curve_averages_bins_of_equal_width():
+    from vbcom.card_lineage import pack_curve, unpack_curve
+
+    packed = pack_curve({"reward": {0: 1.0, 1: 3.0, 2: 5.0, 3: 7.0, 4: 9.0}, "goals": {}}, points=2)
+    # width ceil(5 / 2) = 3: bins {0, 1, 2} and {3, 4}, each at its mean iteration
+    assert packed == {"reward": {"steps": [1, 4], "values": [3.0, 8.0]}}
+    assert unpack_curve(packed) == {"reward": {1: 3.0, 4: 8.0}}
+    assert pack_curve({"reward": {0: 1.0, 7: 2.0}}) == {"reward": {"steps": [0, 7], "values": [1.0, 2.0]}}

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from vbcom.blind_init import fold_note
+from vbcom.card_lineage import merge_curves, merge_resumed, pack_curve, unpack_curve
 from vbcom.precision import cpu_model
 from vbcom.shipping import ROLES, shipped_checkpoints
 
@@ -130,15 +131,24 @@ def iteration_samples(fps: float, seconds: float, steps_per_env: int, per_iterat
 
 def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, source: str | Path,
                machine: str | None = None) -> tuple[dict, dict[str, dict[int, float]]]:
-    """(card, scalars): the model-card facts (plain data, stored in the slim checkpoint) and the curves."""
+    """(card, scalars): the model-card facts (plain data, stored in the slim checkpoint) and the curves.
+    A run resumed from a shipped file counts its own iterations from the logs and the earlier ones from
+    that file's card (vbcom.card_lineage), so lost logs of earlier sessions lose nothing of the card."""
     config, iterations = ckpt["config"], int(ckpt["iter"])
-    scalars = read_scalars(run_dirs, iterations)
+    prior = ckpt["meta"].get("resumed_card")  # the card of the shipped file this run resumed from
+    start = int(prior["iterations"]) if prior else 0
+    if start > iterations:
+        raise ValueError(f"checkpoint at iteration {iterations} names a resumed file at iteration {start}")
+    logs = read_scalars(run_dirs, iterations)
+    scalars = {name: {k: v for k, v in series.items() if k >= start} for name, series in logs.items()}
     per_iter = config["train"]["num_steps_per_env"] * config["run"]["num_envs"]
     logged = sorted(set(scalars["fps"]) & set(scalars["collect"]) & set(scalars["learn"]))
     seconds = [scalars["collect"][i] + scalars["learn"][i] for i in logged]
     steps = config["train"]["num_steps_per_env"]
     logged_samples = sum(iteration_samples(scalars["fps"][i], s, steps, per_iter) for i, s in zip(logged, seconds))
-    samples = int(logged_samples + (iterations - len(logged)) * per_iter)
+    samples = int(logged_samples + (iterations - start - len(logged)) * per_iter)
+    if prior:
+        scalars = merge_curves(unpack_curve(prior.get("curve")), scalars, start)
     rows = config["env"]["terrain"]["num_rows"]
     level = _final(scalars["terrain_level"])
     card = {
@@ -152,8 +162,9 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
         "init_from": ckpt["meta"].get("init_from"), "shipped_at": time.strftime("%Y-%m-%d %H:%M"),
         **train_commands(config, iterations, shipped, ckpt["meta"].get("init_from")),
+        "curve": pack_curve(scalars),
     }
-    return card, scalars
+    return (merge_resumed(prior, card) if prior else card), scalars
 
 
 def running_mean(values: list[float], window: int) -> list[float]:
@@ -167,9 +178,11 @@ def running_mean(values: list[float], window: int) -> list[float]:
     return out
 
 
-def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str) -> Path:
+def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str,
+               unstored_before: int | None = None) -> Path:
     """The learning curve (reward, goals, terrain level, episode length against iteration), a small PNG;
-    goals and terrain level also per course type where the run logged them."""
+    goals and terrain level also per course type where the run logged them. `unstored_before`: the
+    iteration before which the curve is missing (a resumed file whose card stored none), marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -190,6 +203,10 @@ def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: st
                     ax.plot(list(s), [scale * v for v in running_mean(list(s.values()), FINAL_WINDOW)],
                             lw=0.8, label=f"{k} (mean of {FINAL_WINDOW})")
             ax.legend(fontsize=5, ncol=3, loc="upper left")
+        if unstored_before:
+            ax.axvline(unstored_before, color="grey", lw=0.8, ls="--")
+            ax.text(0.01, 0.02, f"iterations < {unstored_before}: curve not stored", fontsize=5, color="grey",
+                    transform=ax.transAxes)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
@@ -237,6 +254,11 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
             (f"mean reward (last {FINAL_WINDOW} iterations)", _num(card["reward_final"], ".2f")),
             ("trained from", f"`{card['source']}` (logs: {', '.join(f'`{d}`' for d in card['log_dirs'])}), "
                              f"shipped {card['shipped_at']}")]
+    if card.get("resumed_from"):
+        was = card["resumed_from"]
+        rows.append(("resumed from", f"the file shipped {was['shipped_at']} at iteration {was['iterations']} "
+                     f"(`{was['source']}`); its card's totals are included above"
+                     + ("" if was["curve_stored"] else ", its curve was not stored (drawn from this run on)")))
     if card.get("init_from"):
         src = card["init_from"]
         note = fold_note(src)

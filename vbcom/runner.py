@@ -200,7 +200,8 @@ class VBComRunner(OnPolicyRunner):
         A slim checkpoint (no optimiser states, vbcom.shipping) resumes models, normalisers, the iteration
         count and the adaptive learning rate with fresh optimisers. The env's curriculum state saved with it
         (the command curriculum's progress) is restored, and so is the run's meta["init_from"] (a run started
-        with --init-from keeps naming its source weights across resumes)."""
+        with --init-from keeps naming its source weights across resumes); the model card of a shipped file
+        (or the one the checkpoint carries) is kept as meta["resumed_card"], from which ship.py continues it."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_compatible(ckpt, self.meta, path)
         slim = not has_optimizers(ckpt)
@@ -213,6 +214,9 @@ class VBComRunner(OnPolicyRunner):
         self._restore_env_curriculum(ckpt)
         if ckpt["meta"].get("init_from"):
             self.meta["init_from"] = ckpt["meta"]["init_from"]
+        carried = ckpt["meta"].get("card") or ckpt["meta"].get("resumed_card")
+        if carried:  # a shipped file's card, or the one a resumed run carries: vbcom.card_lineage
+            self.meta["resumed_card"] = carried
         return ckpt.get("infos")
 
     def _restore_env_curriculum(self, ckpt: dict) -> None:

@@ -2,8 +2,8 @@
 
 A slim checkpoint is a training checkpoint (vbcom.checkpoint) without the three optimiser states: the
 weights of actor (with its velocity estimator and observation normalisers), critic (with its normaliser)
-and return estimator, the resolved configuration, meta, the iteration count and the adaptive learning
-rate. So it is small (the limit is MAX_SHIPPED_BYTES), `load_policy` and `VBComPolicy.from_checkpoints`
+and return estimator, the resolved configuration, meta, the iteration count, the adaptive learning
+rate and the env's curriculum state (infos["env_curriculum"]). So it is small (the limit is MAX_SHIPPED_BYTES), `load_policy` and `VBComPolicy.from_checkpoints`
 read it like any checkpoint, and `train.py --resume` continues from it with fresh optimisers.
 Its meta adds `card` (the model-card facts, vbcom.model_card) and, for a vision policy, `guard`: the
 joint-speed guard calibrated from it (`play.py --calibrate-guard`), which VBComPolicy uses by default.
@@ -37,8 +37,16 @@ def slim_payload(ckpt: dict) -> tuple[dict, dict]:
     if missing:
         raise ValueError(f"checkpoint lacks {missing}: not a VB-Com training checkpoint")
     state = {k: ckpt[k] for k in KEPT_KEYS if k in ckpt}
-    meta = {k: v for k, v in ckpt["meta"].items() if k not in ("guard", "card")}  # stale for a new file
+    # guard and card are stale for a new file; the resumed file's card is folded into the new one
+    meta = {k: v for k, v in ckpt["meta"].items() if k not in ("guard", "card", "resumed_card")}
     return state, meta
+
+
+def slim_infos(ckpt: dict) -> dict | None:
+    """What a slim copy keeps of the checkpoint's infos: the env's learning progress (command and
+    regularisation curricula, terrain rows; a few KiB), so that a resume from it carries on where it was."""
+    curriculum = (ckpt.get("infos") or {}).get("env_curriculum")
+    return {"env_curriculum": curriculum} if curriculum else None
 
 
 def write_slim(source: str | Path, dest: str | Path, card: dict | None = None, guard: dict | None = None) -> Path:
@@ -49,7 +57,7 @@ def write_slim(source: str | Path, dest: str | Path, card: dict | None = None, g
         meta["card"] = card
     if guard is not None:
         meta["guard"] = guard
-    path = save_checkpoint(dest, state, ckpt["config"], meta, int(ckpt["iter"]), None)
+    path = save_checkpoint(dest, state, ckpt["config"], meta, int(ckpt["iter"]), slim_infos(ckpt))
     check_size(path)
     return path
 
