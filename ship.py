@@ -115,10 +115,8 @@ def main(argv=None) -> dict:
         card, scalars = card_facts(ckpt, logs[role], shown, given[role], args.machine)
         join_history(card, history.get(role))  # after what the resumed file's card carries
         path = write_slim(given[role], dest, card, guard if role == "vision" else None)
-        resumed = card.get("resumed_from") or {}
         curve = plot_curve(scalars, out / f"{role}_curve.png",
-                           f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples",
-                           None if resumed.get("curve_stored", True) else resumed["iterations"])
+                           f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples")
         written[role] = path
         hours = "?" if card["wall_clock_hours"] is None else f"{card['wall_clock_hours']:.2f}"
         print(f"wrote {path} ({path.stat().st_size / 2**20:.2f} MiB, iteration {card['iterations']}, "

@@ -288,7 +288,11 @@ def test_a_run_resumed_from_a_shipped_file_continues_its_card(shipped, tmp_path)
     card, was = load_checkpoint(out / "vision.pt")["meta"]["card"], prior["meta"]["card"]
     assert (card["iterations"], card["logged_iterations"]) == (ITERS + 1, ITERS + 1)
     assert card["samples"] == (ITERS + 1) * STEPS * ENVS
-    assert card["wall_clock_hours"] > was["wall_clock_hours"]
+    from vbcom.model_card import read_scalars
+
+    logged = read_scalars([last.parent], ITERS + 1)
+    own_s = logged["collect"][ITERS] + logged["learn"][ITERS]  # the resumed iteration's own time
+    assert card["wall_clock_hours"] == pytest.approx(was["wall_clock_hours"] + own_s / 3600)
     assert card["machine"] == f"test machine until iteration {ITERS}, then other machine"
     assert card["log_dirs"] == was["log_dirs"] + [str(last.parent)]
     assert card["resumed_from"] == {"iterations": ITERS, "shipped_at": was["shipped_at"],
@@ -296,9 +300,7 @@ def test_a_run_resumed_from_a_shipped_file_continues_its_card(shipped, tmp_path)
     assert card.get("history") == "resumed for 1 iteration."  # the shipped card had none
     fps = card["curve"]["fps"]  # logged every iteration (no episode ends in these few steps)
     assert fps["steps"] == [0, 1, 2] and fps["values"][:2] == was["curve"]["fps"]["values"]
-    from vbcom.model_card import read_scalars
-
-    assert fps["values"][2] == pytest.approx(read_scalars([last.parent], ITERS + 1)["fps"][ITERS])
+    assert fps["values"][2] == pytest.approx(logged["fps"][ITERS])
     readme = (out.parent / "README.md").read_text()
     assert f"| resumed from | the file shipped {was['shipped_at']} at iteration {ITERS}" in readme
 

@@ -178,16 +178,16 @@ def running_mean(values: list[float], window: int) -> list[float]:
     return out
 
 
-def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str,
-               unstored_before: int | None = None) -> Path:
+def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: str) -> Path:
     """The learning curve (reward, goals, terrain level, episode length against iteration), a small PNG;
-    goals and terrain level also per course type where the run logged them. `unstored_before`: the
-    iteration before which the curve is missing (a resumed file whose card stored none), marked."""
+    goals and terrain level also per course type where the run logged them. A curve that starts after
+    iteration 0 (logs of earlier sessions lost, or a resumed card that stored none) is marked where it starts."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    first = min((min(series) for series in scalars.values() if series), default=0)
     fig, axes = plt.subplots(2, 2, figsize=(8, 5), dpi=80, sharex=True)
     for ax, (name, label) in zip(axes.flat, CURVES):
         series = scalars.get(name, {})
@@ -203,9 +203,9 @@ def plot_curve(scalars: dict[str, dict[int, float]], path: str | Path, title: st
                     ax.plot(list(s), [scale * v for v in running_mean(list(s.values()), FINAL_WINDOW)],
                             lw=0.8, label=f"{k} (mean of {FINAL_WINDOW})")
             ax.legend(fontsize=5, ncol=3, loc="upper left")
-        if unstored_before:
-            ax.axvline(unstored_before, color="grey", lw=0.8, ls="--")
-            ax.text(0.01, 0.02, f"iterations < {unstored_before}: curve not stored", fontsize=5, color="grey",
+        if first > 0:
+            ax.axvline(first, color="grey", lw=0.8, ls="--")
+            ax.text(0.01, 0.02, f"iterations < {first}: not logged", fontsize=5, color="grey",
                     transform=ax.transAxes)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
