@@ -266,3 +266,24 @@ def test_update_threads_zero_means_the_process_cores_shared_among_local_processe
         resolve_update_threads(-1)
     with pytest.raises(ValueError, match="train.update_threads: got -2"):
         TrainCfg(update_threads=-2)
+
+
+def _one_update(epochs: int, mini_batches: int) -> dict:
+    runner = _runner_with_rollout()
+    alg = runner.alg
+    alg.num_learning_epochs, alg.num_mini_batches = epochs, mini_batches
+    return alg.update()
+
+
+def test_update_reports_the_kl_of_its_first_step_as_zero():
+    # one epoch of one minibatch: the only KL is measured before any step, against the behaviour policy
+    losses = _one_update(epochs=1, mini_batches=1)
+    assert losses["kl_mean"] == pytest.approx(0.0, abs=1e-6)
+    assert losses["kl_max"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_update_reports_the_kl_after_a_step_as_the_mean_and_max_over_minibatches():
+    # two epochs of one minibatch: KLs (0, d) with d > 0 after the first step, so max = 2 x mean = d
+    losses = _one_update(epochs=2, mini_batches=1)
+    assert losses["kl_max"] > 1e-6
+    assert losses["kl_mean"] == pytest.approx(losses["kl_max"] / 2, rel=1e-5)

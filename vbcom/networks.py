@@ -198,6 +198,7 @@ class VBComActor(nn.Module):
         self.core = core
         self.distribution = GaussianDistribution(num_actions, init_std=init_noise_std)
         self.distribution.init_mlp_weights(self.core.mlp)
+        self.kl_record: list[float] | None = None  # the minibatch KL means of one PPO update (VBComPPO.update)
 
     def set_action_std(self, std: float) -> nn.Parameter:
         """Set every action's noise std to `std` (a resumed run's learnt std otherwise carries over); returns
@@ -266,7 +267,11 @@ class VBComActor(nn.Module):
         return self.distribution.log_prob(outputs)
 
     def get_kl_divergence(self, old_params, new_params) -> torch.Tensor:
-        return self.distribution.kl_divergence(old_params, new_params)
+        """Per-sample KL(old || new); its mean is appended to `kl_record` while VBComPPO.update collects it."""
+        kl = self.distribution.kl_divergence(old_params, new_params)
+        if self.kl_record is not None:
+            self.kl_record.append(float(kl.mean()))
+        return kl
 
     def update_normalization(self, obs: TensorDict) -> None:
         """Update the policy's empirical normalisers (no-op when normalisation is off) from a flat batch.

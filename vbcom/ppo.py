@@ -30,6 +30,11 @@ restored after every update. Adam and AdamW run torch's fused kernel
 step for these networks on 1 thread, measured on a 2-core Xeon) where the parameters are float32 on CPU
 or CUDA; it computes the same update, rounded differently in the last bit (tests/test_optimizer.py).
 Minibatch rows are gathered with index_select (a row copy, ~2x faster than advanced indexing on CPU).
+
+Under the adaptive schedule the update also reports the KL that rsl-rl measured before each minibatch's
+step (Loss/kl_mean, Loss/kl_max in TensorBoard): the quantity the learning rate is adapted to, which
+rsl-rl does not log. The first minibatch's is 0 (the ratio starts at 1), so kl_max is the drift of the
+update's last steps.
 """
 from __future__ import annotations
 
@@ -176,12 +181,17 @@ class VBComPPO(PPO):
             history = observations[HISTORY]
             del observations[HISTORY]
             observations[VELOCITY_ESTIMATE] = self.velocity_estimates
+            self.actor.kl_record = []
             try:
                 loss_dict = super().update()
+                kls = self.actor.kl_record
             finally:
+                self.actor.kl_record = None
                 del observations[VELOCITY_ESTIMATE]
                 observations[HISTORY] = history
         loss_dict.update(estimator_losses)
+        if kls:  # the adaptive schedule measured them (rsl-rl computes no KL under a fixed schedule)
+            loss_dict.update(kl_mean=sum(kls) / len(kls), kl_max=max(kls))
         return loss_dict
 
     @property
