@@ -26,3 +26,14 @@ def test_notebook_snippet_runs_as_written(tmp_path, capsys):
     exec(compile(code, "README.md", "exec"), scope)
     assert scope["env"].num_envs == 4 and scope["action"].shape == (4, 20)
     assert "use_vision" in capsys.readouterr().out
+
+
+def test_every_relative_link_of_the_readmes_names_a_file_of_the_repository():
+    # links and images such as [table](docs/results/table.md), ![curve](docs/results/figures/returns.png)
+    root = README.parent
+    for readme in (README, root / "checkpoints" / "README.md", root / "robots" / "README.md"):
+        targets = re.findall(r"\]\(([^)\s]+)\)", readme.read_text())
+        relative = [t.split("#")[0] for t in targets if not re.match(r"[a-z]+://|#|mailto:", t)]
+        assert relative, f"{readme}: no relative link found (the pattern no longer matches)"
+        missing = [t for t in relative if t and not (readme.parent / t).exists()]
+        assert not missing, f"{readme.relative_to(root)} links to missing files: {missing}"
