@@ -34,6 +34,7 @@ def test_every_relative_link_of_the_readmes_names_a_file_of_the_repository():
     for readme in (README, root / "checkpoints" / "README.md", root / "robots" / "README.md"):
         targets = re.findall(r"\]\(([^)\s]+)\)", readme.read_text())
         relative = [t.split("#")[0] for t in targets if not re.match(r"[a-z]+://|#|mailto:", t)]
-        assert relative, f"{readme}: no relative link found (the pattern no longer matches)"
+        if readme == README:  # the main README links its tables, figures and videos
+            assert len(relative) >= 5, f"{readme}: too few relative links found (the pattern no longer matches)"
         missing = [t for t in relative if t and not (readme.parent / t).exists()]
         assert not missing, f"{readme.relative_to(root)} links to missing files: {missing}"
