@@ -9,7 +9,8 @@ Differences from rsl-rl's OnPolicyRunner:
 - multi-process training on CPU (gloo) as well as CUDA (nccl).
 Logged to TensorBoard by rsl-rl's Logger: Train/mean_reward, Train/mean_episode_length, the env's
 extras["log"] entries (Parkour/terrain_level, Parkour/goals_reached, Parkour/collision_ratio, ...), Loss/velocity_estimator,
-Loss/return_estimator, the PPO losses, the KL the adaptive schedule measured (Loss/kl_mean, Loss/kl_max; vbcom.ppo) and Perf/collection_time, Perf/learning_time, Perf/update_threads
+Loss/return_estimator, the PPO losses, the KL the adaptive schedule measured (Loss/kl_mean, Loss/kl_max;
+vbcom.ppo) and Perf/collection_time, Perf/learning_time, Perf/update_threads
 (and auto's probe times, Perf/update_time_<n>_threads; vbcom.update_threads).
 """
 from __future__ import annotations
