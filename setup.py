@@ -11,7 +11,9 @@ setup(
     install_requires=[
         "torch>=2.4",
         "rsl-rl-lib>=5.0,<6",
-        "mujoco>=4.0,<5",
+        # below 4.2: MuJoCo Warp 4.0 (the gpu extra) reads MjModel fields that MuJoCo 4.2 no longer has
+        # (put_model fails on `nefm0dof`); the shipped policies were trained and evaluated on MuJoCo 4.1
+        "mujoco>=4.0,<4.2",
         "gymnasium>=1.0",
         "numpy>=1.26",
         "pyyaml>=6",

@@ -322,3 +322,20 @@ def test_two_training_iterations_on_the_warp_cpu_device(tmp_path, capsys):
     assert last.is_file()
     out = capsys.readouterr().out
     assert "simulation: mjwarp" in out and "on cpu" in out
+
+
+def test_a_mujoco_newer_than_mujoco_warp_reads_is_one_clear_error(world, monkeypatch):
+    """MuJoCo Warp 4.0 under MuJoCo 4.2 fails in put_model on a missing MjModel field; the backend says which
+    versions met and how to install a matching pair instead of the raw AttributeError."""
+    import envs.backend.mjwarp as backend_module
+
+    def stale_put_model(model):
+        raise AttributeError("'mujoco._structs.MjModel' object has no attribute 'nefm0dof'")
+
+    monkeypatch.setattr(backend_module.mjw, "put_model", stale_put_model)
+    with pytest.raises(RuntimeError) as err:
+        MjWarpBackend(world[2].model, num_envs=1)
+    message = str(err.value)
+    assert "\n" not in message
+    assert f"MuJoCo {mujoco.__version__}" in message and "nefm0dof" in message
+    assert "mujoco>=4.0,<4.2" in message
