@@ -13,6 +13,9 @@ differently by the two collision routines). The first Warp construction in a pro
 """
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -339,3 +342,6 @@ def test_a_mujoco_newer_than_mujoco_warp_reads_is_one_clear_error(world, monkeyp
     assert "\n" not in message
     assert f"MuJoCo {mujoco.__version__}" in message and "nefm0dof" in message
     assert "mujoco>=4.0,<4.2" in message
+    # the pin it names is the one setup.py installs
+    setup_py = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
+    assert re.search(r'"(mujoco>=[^"]+)"', setup_py).group(1) in message

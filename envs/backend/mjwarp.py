@@ -26,7 +26,6 @@ optional import of the extra in warp_import.py.
 from __future__ import annotations
 
 import copy
-from importlib import metadata
 from typing import Iterable
 
 import mujoco
@@ -39,14 +38,6 @@ from envs.backend.warp_import import IMPORT_ERROR, available, mjw, require, wp  
 
 # acceleration-stage outputs that mujoco_warp.reset_data leaves as they were; the contract zeroes them
 _ACC_OUTPUTS = ("actuator_force", "qfrc_actuator", "qfrc_constraint", "qfrc_smooth", "cacc", "cfrc_int", "cfrc_ext")
-
-
-def _installed(dist: str) -> str:
-    """The installed version of `dist`, or "(version unknown)"."""
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return "(version unknown)"
 
 
 class MjWarpBackend(MjWarpModelFields, SimBackend):
@@ -75,7 +66,7 @@ class MjWarpBackend(MjWarpModelFields, SimBackend):
                 self._m = mjw.put_model(model)
             except AttributeError as e:  # a MuJoCo newer than this MuJoCo Warp knows (setup.py pins the pair)
                 raise RuntimeError(
-                    f"MuJoCo Warp {_installed('mujoco-warp')} cannot read a model of MuJoCo {mujoco.__version__} "
+                    f"MuJoCo Warp {mjw.__version__} cannot read a model of MuJoCo {mujoco.__version__} "
                     f"({e}); install a matching pair: pip install -e '.[gpu]' (mujoco>=4.0,<4.2 with "
                     f"mujoco-warp 4.0)") from None
             self._m.opt.warn_overflow = 0  # overflows are reported through failed(), not printed by kernels
