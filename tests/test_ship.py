@@ -303,6 +303,8 @@ def test_a_run_resumed_from_a_shipped_file_continues_its_card(shipped, tmp_path)
     assert fps["values"][2] == pytest.approx(logged["fps"][ITERS])
     readme = (out.parent / "README.md").read_text()
     assert f"| resumed from | the file shipped {was['shipped_at']} at iteration {ITERS}" in readme
+    assert (f"Reproduce from scratch (with this stretch's settings for all {ITERS + 1} iterations; "
+            "the history says where earlier stretches differed):") in readme
 
 
 def test_a_resumed_card_without_a_stored_curve_counts_its_totals(runs):

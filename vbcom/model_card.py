@@ -276,9 +276,19 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
     lines += ["", f"![{role} learning curve]({rel}/{role}_curve.png)", "",
               "Resume (fresh optimisers; the full training state stays in runs/, out of git):", "",
               "```", card["resume"], "```", "",
-              "Reproduce (from the same source weights):" if card.get("init_from") else "Reproduce from scratch:",
-              "", "```", card["reproduce"], "```", ""]
+              reproduce_heading(card), "", "```", card["reproduce"], "```", ""]
     return "\n".join(lines)
+
+
+def reproduce_heading(card: dict) -> str:
+    """The reproduce command replays the last stretch's settings for every iteration; a resumed card says so,
+    since earlier stretches may have differed (robots per iteration, seeds; its history row tells)."""
+    head = "Reproduce (from the same source weights" if card.get("init_from") else "Reproduce from scratch"
+    if card.get("resumed_from"):
+        head += (f"{'; ' if card.get('init_from') else ' ('}with this stretch's settings for all "
+                 f"{card['iterations']} iterations; the history says where earlier stretches differed")
+        return head + "):"
+    return head + ("):" if card.get("init_from") else ":")
 
 
 HEADER = """# Shipped checkpoints
