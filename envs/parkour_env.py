@@ -130,6 +130,7 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
         # --- components
         self.commands = GoalCommands(cfg.commands, self.num_envs, cfg.terrain.num_goals, self.dt, dev, self.generator)
         self.reward_computer = RewardComputer(robot.reward_weights, self.dt, cfg.rewards)
+        self._init_edge_band("feet_edge" in self.reward_computer.names)
         reg_cfg = cfg.rewards.regularisation_curriculum
         self.reg_curriculum = RegularisationCurriculum(reg_cfg, self.dt) if reg_cfg.enabled else None
         if self.reg_curriculum is not None:
@@ -251,6 +252,7 @@ class ParkourEnv(StateMixin, HeightmapsMixin, LateObstacleMixin, ResetsMixin, Ev
             arm_joint_ids=self._group_ids["arm_joints"], hip_joint_ids=self._group_ids["hip_joints"],
             waist_joint_ids=self._group_ids["waist_joints"], base_height_target=float(self.robot.base_height_target),
             min_feet_distance=float(self.robot.min_feet_distance), terminated=fails,
+            feet_sole_on_edge=self._feet_sole_on_edge(),
             params=self.reward_computer.params,
         )
         rewards, per_term = self.reward_computer.compute(inputs)

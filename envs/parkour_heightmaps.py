@@ -8,13 +8,15 @@ A mixin rather than a helper object: the maps are sampled at the env's live `bas
 every step and tests and tools read `physical_grid`, `perceived_grid` and the scanners on the env.
 It reads `cfg`, `terrain`, `device`, `obstacles`, `obstacle_lag_steps`, `base_pos`, `base_yaw`;
 `_init_heightmaps` sets `physical_grid`, `perceived_grid`, `actor_scanner`, `critic_scanner`,
-`_actor_in_critic`, `_actor_block` and `_perceived_is_physical`.
+`_actor_in_critic`, `_actor_block` and `_perceived_is_physical`; `_init_edge_band` sets `edge_band` (the
+static terrain's edge cells for the `feet_edge` reward, or None when that term is not weighted).
 """
 from __future__ import annotations
 
 import torch
 
 from envs.sensors.heightmap import HeightScanner
+from envs.terrain.edges import edge_grid
 
 
 class HeightmapsMixin:
@@ -29,6 +31,17 @@ class HeightmapsMixin:
         self._actor_in_critic = self._subset_index()
         self._actor_block = self._subset_block(self._actor_in_critic)
         self._perceived_is_physical = True  # until set_perceived_grid replaces the perceived copy
+
+    def _init_edge_band(self, needed: bool) -> None:
+        rewards = self.cfg.rewards
+        self.edge_band = edge_grid(self.physical_grid, rewards.edge_min_step, rewards.edge_width) if needed else None
+
+    def _feet_sole_on_edge(self) -> torch.Tensor | None:
+        """(N, 2, K) bool: sole point k of foot f lies over an edge cell; None without an edge band."""
+        if self.edge_band is None:
+            return None
+        sole_xy = self._t_site_xpos[:, self._sole_site_index, :2].to(self.device, torch.float32)
+        return self.edge_band.sample(sole_xy) > 0.5
 
     def _physical_heights(self, points: torch.Tensor) -> torch.Tensor:
         """World surface heights at (N, K, 2): the static terrain plus each robot's late obstacle at once."""

@@ -42,6 +42,7 @@ def neutral_state() -> RewardInputs:
         feet_sole_z=torch.full((N, 2, K), 0.02),
         arm_joint_ids=torch.tensor([4, 5]), hip_joint_ids=torch.tensor([0, 1]), waist_joint_ids=torch.tensor([2]),
         base_height_target=0.728, min_feet_distance=0.18, terminated=torch.zeros(N, dtype=torch.bool),
+        feet_sole_on_edge=torch.zeros(N, 2, K, dtype=torch.bool),
     )
 
 
@@ -180,6 +181,17 @@ CASES = {
          _set(feet_contact_forces=[[[3.0, 4.0, 1.0], [1.0, 0.0, 1.0]], [[6.0, 8.0, 3.0], [-7.0, 0.0, 2.0]]]),
          [1.0, 2.0]),
     ],
+    "feet_edge": [
+        # robot 0: left foot on the ground (f_z 300 > 1) with one sole corner on an edge -> 1; right foot
+        # on an edge but in the air (f_z 0.5) -> 0. robot 1: both feet down, both with corners on edges -> 2
+        ("a foot on the ground with a sole point over an edge",
+         _set(feet_contact_forces=[[[0.0, 0.0, 300.0], [0.0, 0.0, 0.5]], [[5.0, 0.0, 200.0], [0.0, 0.0, 90.0]]],
+              feet_sole_on_edge=[[[False, True, False, False], [True, True, True, True]],
+                                 [[True, False, False, False], [False, False, False, True]]]),
+         [1.0, 2.0]),
+        ("feet on the ground, clear of every edge",
+         _set(feet_contact_forces=[[[0.0, 0.0, 300.0], [0.0, 0.0, 300.0]]] * 2), [0.0, 0.0]),
+    ],
     "arm_joint_deviation": [
         # robot 0: 0.3^2 + 0.4^2 = 0.25 (the hip offset does not count); robot 1: knee only -> 0
         ("arms only", _joint_offsets("joint_pos", {(0, 4): 0.3, (0, 5): -0.4, (0, 0): 1.0, (1, 3): 2.0}),
@@ -244,8 +256,26 @@ def test_registry_holds_the_paper_table():
              "dof_vel", "torques", "action_rate", "dof_pos_limits", "dof_vel_limits", "torque_limits", "base_height",
              "feet_air_time", "feet_stumble", "arm_joint_deviation", "hip_joint_deviation", "waist_joint_deviation",
              "feet_distance", "feet_lateral_distance", "knee_lateral_distance", "feet_ground_parallel"}
-    # termination (legged_gym's) is our one addition to the paper's table (cfg/robot/*.yaml says why)
-    assert set(REWARDS) == paper | {"termination"}
+    # our additions (cfg/robot/*.yaml says why): termination (legged_gym's) and feet_edge (Extreme
+    # Parkour's, weight 0 on both robots, so the paper's reward is the default)
+    assert set(REWARDS) == paper | {"termination", "feet_edge"}
+
+
+def test_feet_edge_needs_the_edge_flags_and_is_a_task_term():
+    s = neutral_state()
+    s.feet_sole_on_edge = None
+    with pytest.raises(ValueError, match="feet_edge reward needs RewardInputs.feet_sole_on_edge"):
+        REWARDS["feet_edge"](s)
+    s = neutral_state()
+    s.feet_contact_forces = torch.tensor([[[0.0, 0.0, 300.0], [0.0, 0.0, 300.0]]] * N)
+    s.feet_sole_on_edge = torch.ones(N, 2, K, dtype=torch.bool)
+    computer = RewardComputer({"tracking_yaw": 2.0, "feet_edge": -2.0}, dt=0.02)
+    computer.regularisation_scale = 0.1  # the regularisation curriculum's scale leaves task terms alone
+    total, _ = computer.compute(s)
+    torch.testing.assert_close(total, torch.full((N,), 2.0 * 0.02 - 2.0 * 0.02 * 2))
+    s.feet_sole_on_edge = torch.ones(N, 2, K + 1, dtype=torch.bool)
+    with pytest.raises(ValueError, match="feet_sole_on_edge: expected a"):
+        s.validate()
 
 
 def test_termination_needs_the_failure_flags_and_is_never_clipped():

@@ -169,3 +169,6 @@ reward_weights:
   feet_lateral_distance: 0.5
   knee_lateral_distance: 0.0
   feet_ground_parallel: -0.02
+  # Not in the paper's table (Extreme Parkour's term): -1 per foot standing with a sole corner within
+  # 5 cm of a terrain edge (a gap's lip, a hurdle's foot). 0 = the paper; try e.g. -2.0 on gap courses.
+  feet_edge: 0.0

@@ -160,3 +160,6 @@ reward_weights:
   feet_lateral_distance: 10.0
   knee_lateral_distance: 5.0
   feet_ground_parallel: -10.0
+  # Not in the paper's table (Extreme Parkour's term): -1 per foot standing with a sole corner within
+  # 5 cm of a terrain edge (a gap's lip, a hurdle's foot). 0 = the paper; try e.g. -2.0 on gap courses.
+  feet_edge: 0.0

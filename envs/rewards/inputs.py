@@ -53,6 +53,9 @@ class RewardInputs:
     # (N,) bool, the step ends the episode as a failure (fall, roll/pitch, gap; not a time-out or a finished
     # course); None only for callers that weight no `termination` term (the env always fills it)
     terminated: torch.Tensor | None = None
+    # (N, 2, K) bool, sole point k of foot f lies over a terrain edge cell (envs/terrain/edges.py); None
+    # unless a `feet_edge` term is weighted (the env computes it only then)
+    feet_sole_on_edge: torch.Tensor | None = None
     params: RewardParamsCfg = field(default_factory=RewardParamsCfg)  # thresholds; RewardComputer sets its own
 
     def validate(self) -> None:
@@ -85,6 +88,10 @@ class RewardInputs:
         if t is not None and (not isinstance(t, torch.Tensor) or tuple(t.shape) != (n,) or t.dtype != torch.bool):
             problems.append(f"terminated: expected a (N,) = ({n},) bool tensor or None, got "
                             f"{tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__}")
+        e = self.feet_sole_on_edge
+        if e is not None and (not isinstance(e, torch.Tensor) or tuple(e.shape) != (n, 2, k) or e.dtype != torch.bool):
+            problems.append(f"feet_sole_on_edge: expected a (N, 2, K) = ({n}, 2, {k}) bool tensor or None, got "
+                            f"{tuple(e.shape) if isinstance(e, torch.Tensor) else type(e).__name__}")
         for name in ("base_height_target", "min_feet_distance"):
             if not isinstance(getattr(self, name), (int, float)):
                 problems.append(f"{name}: expected a float, got {type(getattr(self, name)).__name__}")

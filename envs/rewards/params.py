@@ -26,6 +26,10 @@ class RewardParamsCfg:
     feet_contact_force_threshold: float = 1.0
     # feet_stumble: a foot stumbles when |f_xy| > ratio * |f_z| (paper: 3)
     stumble_force_ratio: float = 3.0
+    # feet_edge: a height step of more than this between neighbouring grid cells is an edge (m), and a
+    # sole point within edge_width (m) of one is on the edge (Extreme Parkour marks the cells next to a step)
+    edge_min_step: float = 0.05
+    edge_width: float = 0.05
     # tracking_goal_vel divides by max(v_c, floor) (m/s): bounded near v_c = 0, exact for v_c >= floor
     goal_vel_command_floor: float = 0.1
     # soft joint-position limits: the middle `factor` of the hard range (legged_gym humanoids: 0.9)
@@ -48,9 +52,9 @@ class RewardParamsCfg:
     # Per-term episode logs stay unclipped; the share of steps whose regularisation was clipped is logged.
     reward_clip: str = "regularisation"
     regularisation_floor: float = 0.5
-    # The task terms (the paper's goal velocity, yaw tracking and collision, and our termination penalty):
-    # never clipped.
-    task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision", "termination")
+    # The task terms (the paper's goal velocity, yaw tracking and collision, and our termination and
+    # feet_edge penalties): never clipped, nor scaled by the regularisation curriculum.
+    task_terms: tuple[str, ...] = ("tracking_goal_vel", "tracking_yaw", "collision", "termination", "feet_edge")
     # the regularisation sum weighted by a scale that grows to 1 while few steps are clipped
     # (envs/rewards/regularisation_curriculum.py); off: the weights count in full from the start
     regularisation_curriculum: RegularisationCurriculumCfg = field(default_factory=RegularisationCurriculumCfg)
@@ -61,13 +65,15 @@ class RewardParamsCfg:
             if not 0.0 < value <= 1.0:
                 raise ValueError(f"RewardParamsCfg.{name} must be in (0, 1], got {value}")
         for name in ("collision_force_threshold", "feet_contact_force_threshold", "stumble_force_ratio",
-                     "air_time_target", "air_time_min_command"):
+                     "air_time_target", "air_time_min_command", "edge_width"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"RewardParamsCfg.{name} must be >= 0, got {getattr(self, name)}")
         if self.reward_clip not in REWARD_CLIPS:
             raise ValueError(f"RewardParamsCfg.reward_clip {self.reward_clip!r} is not one of {list(REWARD_CLIPS)}")
         if not 0.0 <= self.regularisation_floor <= 1.0:
             raise ValueError(f"RewardParamsCfg.regularisation_floor must be in [0, 1], got {self.regularisation_floor}")
+        if self.edge_min_step <= 0.0:
+            raise ValueError(f"RewardParamsCfg.edge_min_step must be > 0 m, got {self.edge_min_step}")
         if self.goal_vel_command_floor <= 0.0:
             raise ValueError(f"RewardParamsCfg.goal_vel_command_floor must be > 0, got {self.goal_vel_command_floor}")
 

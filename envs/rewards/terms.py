@@ -10,6 +10,7 @@ from typing import Callable
 
 import torch
 
+from envs.rewards.air_time import feet_in_contact
 from envs.rewards.inputs import RewardInputs
 
 RewardFn = Callable[[RewardInputs], torch.Tensor]
@@ -166,6 +167,18 @@ def feet_air_time(s: RewardInputs) -> torch.Tensor:
     per_foot = (s.feet_air_time - s.params.air_time_target) * s.first_contact
     moving = s.command_vel >= s.params.air_time_min_command
     return torch.sum(per_foot, dim=-1) * moving
+
+
+@reward("feet_edge")
+def feet_edge(s: RewardInputs) -> torch.Tensor:
+    """sum_feet 1{foot in contact and a sole point over a terrain edge} (Extreme Parkour's `feet_edge`; not
+    in the paper's table, weight 0 unless set): a dense signal to put the feet clear of a gap's lip or a
+    hurdle's foot, where the episode would otherwise only end, steps later, in a fall."""
+    if s.feet_sole_on_edge is None:
+        raise ValueError("the feet_edge reward needs RewardInputs.feet_sole_on_edge (the env fills it when "
+                         "the term has a non-zero weight)")
+    contact = feet_in_contact(s.feet_contact_forces, s.params.feet_contact_force_threshold)
+    return torch.sum(contact & s.feet_sole_on_edge.any(dim=-1), dim=-1).to(torch.float32)
 
 
 @reward("feet_stumble")
