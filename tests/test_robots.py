@@ -397,8 +397,10 @@ def test_config_values_follow_spec_and_paper(robot):
     if cfg.name == "g1":
         assert cfg.base_height_target == 0.728
     column = 0 if cfg.name == "h1" else 1
-    # the paper's table, plus our one documented addition: legged_gym's termination penalty (cfg/robot/*.yaml)
-    assert cfg.reward_weights == {k: v[column] for k, v in PAPER_REWARDS.items()} | {"termination": -200.0}
+    # the paper's table, plus our documented additions (cfg/robot/*.yaml): legged_gym's termination penalty,
+    # and Extreme Parkour's feet_edge at weight 0 (off: the paper's reward)
+    assert cfg.reward_weights == ({k: v[column] for k, v in PAPER_REWARDS.items()}
+                                  | {"termination": -200.0, "feet_edge": 0.0})
     assert set(cfg.hip_joints) == {f"{s}_hip_{j}_joint" for s in ("left", "right") for j in ("roll", "yaw")}
     assert set(cfg.arm_joints) == {f"{s}_{j}_joint" for s in ("left", "right") for j in ARM[cfg.name]}
     assert cfg.waist_joints == (["torso_joint"] if cfg.name == "h1" else [])
