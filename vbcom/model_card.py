@@ -283,12 +283,12 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
 def reproduce_heading(card: dict) -> str:
     """The reproduce command replays the last stretch's settings for every iteration; a resumed card says so,
     since earlier stretches may have differed (robots per iteration, seeds; its history row tells)."""
-    head = "Reproduce (from the same source weights" if card.get("init_from") else "Reproduce from scratch"
+    notes = ["from the same source weights"] if card.get("init_from") else []
     if card.get("resumed_from"):
-        head += (f"{'; ' if card.get('init_from') else ' ('}with this stretch's settings for all "
-                 f"{card['iterations']} iterations; the history says where earlier stretches differed")
-        return head + "):"
-    return head + ("):" if card.get("init_from") else ":")
+        notes.append(f"with this stretch's settings for all {card['iterations']} iterations; "
+                     "the history says where earlier stretches differed")
+    head = "Reproduce" if card.get("init_from") else "Reproduce from scratch"
+    return f"{head} ({'; '.join(notes)}):" if notes else f"{head}:"
 
 
 HEADER = """# Shipped checkpoints
