@@ -6,7 +6,7 @@ which a late obstacle appears only `late_obstacle.perception_lag_s` after it was
 
 A mixin rather than a helper object: the maps are sampled at the env's live `base_pos`/`base_yaw`
 every step and tests and tools read `physical_grid`, `perceived_grid` and the scanners on the env.
-It reads `cfg`, `terrain`, `device`, `obstacles`, `obstacle_lag_steps`, `base_pos`, `base_yaw`;
+It reads `cfg`, `terrain`, `device`, `obstacles`, `obstacle_lag_steps`, `base_pos`, `base_yaw`, `feet_sole_pos`;
 `_init_heightmaps` sets `physical_grid`, `perceived_grid`, `actor_scanner`, `critic_scanner`,
 `_actor_in_critic`, `_actor_block` and `_perceived_is_physical`; `_init_edge_band` sets `edge_band` (the
 static terrain's edge cells for the `feet_edge` reward, or None when that term is not weighted).
@@ -40,8 +40,7 @@ class HeightmapsMixin:
         """(N, 2, K) bool: sole point k of foot f lies over an edge cell; None without an edge band."""
         if self.edge_band is None:
             return None
-        sole_xy = self._t_site_xpos[:, self._sole_site_index, :2].to(self.device, torch.float32)
-        return self.edge_band.sample(sole_xy) > 0.5
+        return self.edge_band.sample(self.feet_sole_pos[..., :2]) > 0.5
 
     def _physical_heights(self, points: torch.Tensor) -> torch.Tensor:
         """World surface heights at (N, K, 2): the static terrain plus each robot's late obstacle at once."""

@@ -114,7 +114,8 @@ class StateMixin:
         feet_and_knees = self._t_xpos[:, self._feet_knee_bodies].to(dev, f32)  # (N, 4, 3): feet, then knees
         self.feet_pos = feet_and_knees[:, 0:2]
         self.knee_pos = feet_and_knees[:, 2:4]
-        self.feet_sole_z = self._t_site_xpos[:, self._sole_site_index, 2].to(dev, f32)
+        self.feet_sole_pos = self._t_site_xpos[:, self._sole_site_index].to(dev, f32)  # (N, 2, K, 3)
+        self.feet_sole_z = self.feet_sole_pos[..., 2]
         terrain_under = self._physical_heights(self.base_pos[:, None, :2])[:, 0]
         self.base_height = self.base_pos[:, 2] - terrain_under
         # the base_height REWARD's surface: a pit reads as the floor level the robot is crossing at
@@ -135,6 +136,6 @@ class StateMixin:
         """Give failed robots finite state so rewards/observations stay finite until their reset."""
         for name in ("base_pos", "base_quat", "joint_pos", "base_lin_vel_world", "base_ang_vel", "joint_vel",
                      "base_lin_vel", "projected_gravity", "base_yaw", "torques", "contact_forces", "feet_pos",
-                     "knee_pos", "feet_sole_z", "base_height", "base_height_over_floor"):
+                     "knee_pos", "feet_sole_pos", "feet_sole_z", "base_height", "base_height_over_floor"):
             value = getattr(self, name)
             setattr(self, name, torch.nan_to_num(value, nan=0.0, posinf=0.0, neginf=0.0))
