@@ -17,7 +17,9 @@ baseline fine-tuned from the vision policy (`--policy noisy --init-from runs/g1_
 learns the noise curriculum without first relearning to walk. A blind run may start from a perceptive
 policy (`--policy blind --init-from checkpoints/g1/vision.pt`): its terrain latent of flat ground is folded
 into the blind actor's first layer (vbcom.blind_init), so the blind policy starts by walking as the vision
-policy does on flat ground. `--action-std` restarts the action noise
+policy does on flat ground; a vision run may start from a blind policy (`--policy vision --init-from
+runs/g1_blind/model_N.pt`): zero weights for the terrain latent (vbcom.vision_init), so it starts acting as
+the blind policy and learns what the heightmap adds. `--action-std` restarts the action noise
 of a resumed or initialised run. Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU,
 nccl with --device cuda); every process owns its own batch of --num-envs robots.
 """
@@ -79,7 +81,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--resume", default=None, help="checkpoint to continue from (models, optimisers, iteration)")
     p.add_argument("--init-from", default=None, metavar="CKPT",
                    help="start from another run's weights (iteration 0, fresh optimisers); vision -> noisy, "
-                        "vision or noisy -> blind (folded) allowed")
+                        "vision or noisy -> blind (folded), blind -> vision (unfolded) allowed")
     p.add_argument("--action-std", type=_positive_float, default=None, metavar="STD",
                    help="start this call's Gaussian action noise at STD (after --resume/--init-from, which keep the "
                         "learnt one; a new run starts at policy.init_noise_std)")

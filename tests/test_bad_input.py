@@ -137,11 +137,13 @@ def test_resume_from_another_robot_or_policy_type(tmp_path, capsys, ckpts, which
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("which, fragment", [("h1_vision", "robot 'h1', expected 'g1'"),
-                                             ("g1_blind", "policy type 'blind', expected one of ['noisy', 'vision']")])
-def test_init_from_another_robot_or_other_observations(tmp_path, capsys, ckpts, which, fragment):
-    code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--init-from", str(ckpts[which])],
-                       capsys)
+@pytest.mark.parametrize("policy, which, fragment", [
+    ("vision", "h1_vision", "robot 'h1', expected 'g1'"),
+    # a blind policy may start a vision run (vbcom.vision_init), not the Noisy Perceptive baseline
+    ("noisy", "g1_blind", "policy type 'blind', expected one of ['noisy', 'vision']")])
+def test_init_from_another_robot_or_other_observations(tmp_path, capsys, ckpts, policy, which, fragment):
+    code, lines = _run("train.py", ["--robot", "g1", "--policy", policy, "--run-dir", str(tmp_path / "run"),
+                                    "--init-from", str(ckpts[which])], capsys)
     _assert_one_line(code, lines, "train.py", "cannot initialise this run", str(ckpts[which]), fragment)
     assert not (tmp_path / "run").exists()
 

@@ -66,7 +66,7 @@ def test_blind_run_accepts_perceptive_sources_and_nothing_else():
     for source in ("vision", "noisy", "blind"):
         check_init_source({"meta": {"robot": "g1", "policy_type": source}}, "g1", "blind")
     with pytest.raises(CheckpointMismatchError, match=r"policy type 'blind', expected one of \['noisy', 'vision'\]"):
-        check_init_source({"meta": {"robot": "g1", "policy_type": "blind"}}, "g1", "vision")
+        check_init_source({"meta": {"robot": "g1", "policy_type": "blind"}}, "g1", "noisy")
 
 
 def test_runner_init_from_a_vision_run_folds_and_records_it(tmp_path):

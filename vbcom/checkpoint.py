@@ -107,12 +107,15 @@ SAME_OBSERVATIONS = ({"vision", "noisy"},)
 # (source, target) pairs whose weights are converted on --init-from: a blind run from a perceptive policy,
 # the flat-ground terrain latent folded into its first layer (vbcom.blind_init)
 FOLDED = {("vision", "blind"), ("noisy", "blind")}
+# and the reverse: a vision run from a blind policy, its first layer widened by zero columns for the terrain
+# latent, so it starts acting as the blind policy (vbcom.vision_init)
+UNFOLDED = {("blind", "vision")}
 
 
 def init_sources(policy_type: str) -> list[str]:
     """The policy types whose checkpoints may start a `policy_type` run (train.py --init-from)."""
     same = {policy_type}.union(*(g for g in SAME_OBSERVATIONS if policy_type in g))
-    return sorted(same | {src for src, dst in FOLDED if dst == policy_type})
+    return sorted(same | {src for src, dst in FOLDED | UNFOLDED if dst == policy_type})
 
 
 def check_init_source(ckpt: dict, robot: str, policy_type: str, path: str | Path = "<checkpoint>") -> None:
@@ -123,8 +126,8 @@ def check_init_source(ckpt: dict, robot: str, policy_type: str, path: str | Path
         problems.append(f"robot {found.get('robot')!r}, expected {robot!r}")
     source, valid = found.get("policy_type"), init_sources(policy_type)
     if source not in valid:
-        problems.append(f"policy type {source!r}, expected one of {valid} (the same observations, or a "
-                        "perceptive policy for a blind run)")
+        problems.append(f"policy type {source!r}, expected one of {valid} (the same observations, a "
+                        "perceptive policy for a blind run, or a blind policy for a vision run)")
     if problems:
         raise CheckpointMismatchError(f"checkpoint {path} cannot initialise this run: " + "; ".join(problems))
 

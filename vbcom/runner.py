@@ -27,12 +27,13 @@ from rsl_rl.runners import OnPolicyRunner
 
 from robots.configclass import from_dict, to_dict
 from vbcom.blind_init import FOLD_KEY, flat_heightmap_value, fold_into_blind
-from vbcom.checkpoint import (FOLDED, check_compatible, check_init_source, has_optimizers, load_checkpoint,
+from vbcom.checkpoint import (FOLDED, UNFOLDED, check_compatible, check_init_source, has_optimizers, load_checkpoint,
                               make_meta, save_checkpoint)
 from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
 from vbcom.precision import resolve_precision
+from vbcom.vision_init import unfold_into_vision
 
 
 def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
@@ -241,19 +242,23 @@ class VBComRunner(OnPolicyRunner):
         run's iteration count (0); the env's command curriculum goes on from the source's progress (the
         command range its weights were trained to). The source may be of another policy type with the same
         observations (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision
-        policy), or a perceptive policy for a blind run (vbcom.blind_init: the flat-ground terrain latent
-        folded into the actor's first layer). Its path, type and iterations go to every checkpoint's
+        policy), a perceptive policy for a blind run (vbcom.blind_init: the flat-ground terrain latent
+        folded into the actor's first layer), or a blind policy for a vision run (vbcom.vision_init: zero
+        columns for the terrain latent, so it starts acting as the blind policy). Its path, type and iterations go to every checkpoint's
         meta["init_from"] (the model card shows them)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
         source_type = ckpt["meta"]["policy_type"]
         folded = (source_type, self.meta["policy_type"]) in FOLDED
+        unfolded = (source_type, self.meta["policy_type"]) in UNFOLDED
         expected = self.meta
-        if folded:  # a blind run from a perceptive policy: the heightmap is the one observation they differ in
+        if folded or unfolded:  # blind and perceptive: the heightmap is the one observation they differ in
             expected = {**self.meta, "obs_dims": {k: v for k, v in self.meta["obs_dims"].items() if k != "heightmap"}}
         check_compatible(ckpt, expected, path, keys=("robot",))
         if folded:
             ckpt["actor_state_dict"] = fold_into_blind(ckpt)
+        if unfolded:
+            ckpt["actor_state_dict"] = unfold_into_vision(ckpt, self.alg.actor.state_dict())
         self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": False, "iteration": False, "rnd": False},
                       True)
         self._carry_learning_rate(ckpt)
