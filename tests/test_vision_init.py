@@ -19,7 +19,7 @@ def _actor(uses_heightmap: bool, obs_normalization: bool = True) -> VBComActor:
 
 
 def _obs(n: int, heightmap: torch.Tensor | None = None) -> TensorDict:
-    torch.manual_seed(1)
+    torch.manual_seed(1)  # the same proprioception on every call, so both actors see one state
     data = {"proprio": torch.randn(n, DIMS.proprio), "proprio_history": torch.randn(n, DIMS.proprio_history)}
     if heightmap is not None:
         data["heightmap"] = heightmap
