@@ -180,3 +180,17 @@ def test_passive_openmp_is_set_before_a_resume_checkpoint_loads_torch(tmp_path):
                              capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         assert "OMP_WAIT_POLICY=PASSIVE (set by train.py)" in out.stdout, option
+
+
+def test_init_from_a_blind_run_starts_a_vision_run(tmp_path, capsys):
+    """train.py --policy vision --init-from BLIND.pt (vbcom.vision_init): accepted by the input checks, the
+    source named on the console and in the meta; the unfolding itself is tested in test_vision_init.py."""
+    from vbcom.checkpoint import load_checkpoint
+
+    common = ["--robot", "g1", "--terrain", "flat", "--num-envs", "8", "--max-iterations", "1", *_sets(TINY)]
+    blind = train.main([*common, "--policy", "blind", "--run-dir", str(tmp_path / "b")])
+    vision = train.main([*common, "--policy", "vision", "--run-dir", str(tmp_path / "v"), "--init-from", str(blind)])
+    assert f"initialised from {blind} (blind policy, 1 iterations)" in capsys.readouterr().out
+    ckpt = load_checkpoint(vision)
+    assert ckpt["meta"]["policy_type"] == "vision" and ckpt["meta"]["obs_dims"]["heightmap"] > 0
+    assert ckpt["meta"]["init_from"] == {"path": str(blind), "policy_type": "blind", "iterations": 1}
