@@ -70,7 +70,7 @@ def test_blind_run_accepts_perceptive_sources_and_nothing_else():
 
 
 def test_runner_init_from_a_vision_run_folds_and_records_it(tmp_path):
-    from test_training import make_runner
+    from test_training import assert_critic_and_return_estimator_copied, make_runner
 
     vision = make_runner(log_dir=tmp_path / "v")
     vision.learn(1)
@@ -80,10 +80,7 @@ def test_runner_init_from_a_vision_run_folds_and_records_it(tmp_path):
     assert src["policy_type"] == "vision" and src["folded_flat_heightmap"] == pytest.approx(-0.728)  # g1.yaml
     assert blind.current_learning_iteration == 0
     source = load_checkpoint(ckpt_path)
-    for name in ("critic", "return_estimator"):  # the same observations: copied as they are
-        mine = getattr(blind.alg, name).state_dict()
-        for key, value in source[f"{name}_state_dict"].items():
-            torch.testing.assert_close(mine[key], value)
+    assert_critic_and_return_estimator_copied(blind, source)  # the same observations: copied as they are
     obs = blind.env.get_observations()
     n = obs.batch_size[0]
     seen = TensorDict({"proprio": obs["proprio"], "proprio_history": obs["proprio_history"],

@@ -39,6 +39,15 @@ def make_runner(robot="g1", policy="vision", log_dir=None, extra=(), num_envs=16
     return VBComRunner(env, resolved, log_dir=log_dir, device="cpu")
 
 
+def assert_critic_and_return_estimator_copied(runner, source: dict) -> None:
+    """After init_from across blind and vision: the networks that see the same observations in both (critic,
+    return estimator) hold the source checkpoint's weights exactly."""
+    for name in ("critic", "return_estimator"):
+        mine = getattr(runner.alg, name).state_dict()
+        for key, value in source[f"{name}_state_dict"].items():
+            torch.testing.assert_close(mine[key], value)
+
+
 @pytest.mark.parametrize("policy", ["vision", "blind", "noisy"])
 def test_three_iterations_write_a_checkpoint_that_reloads_to_the_same_actions(tmp_path, policy):
     runner = make_runner(policy=policy, log_dir=tmp_path, extra=["policy.obs_normalization=true"])

@@ -63,7 +63,7 @@ def test_vision_run_accepts_a_blind_source():
 
 
 def test_runner_init_from_a_blind_run_unfolds_and_records_it(tmp_path):
-    from test_training import make_runner
+    from test_training import assert_critic_and_return_estimator_copied, make_runner
 
     blind = make_runner(policy="blind", log_dir=tmp_path / "b")
     blind.learn(1)
@@ -73,10 +73,7 @@ def test_runner_init_from_a_blind_run_unfolds_and_records_it(tmp_path):
     assert src == {"path": str(ckpt_path), "policy_type": "blind", "iterations": 1}
     assert vision.current_learning_iteration == 0
     source = load_checkpoint(ckpt_path)
-    for name in ("critic", "return_estimator"):  # the same observations: copied as they are
-        mine = getattr(vision.alg, name).state_dict()
-        for key, value in source[f"{name}_state_dict"].items():
-            torch.testing.assert_close(mine[key], value)
+    assert_critic_and_return_estimator_copied(vision, source)  # the same observations: copied as they are
     obs = vision.env.get_observations()
     with torch.no_grad():
         got = vision.alg.actor(obs)
