@@ -14,6 +14,7 @@ names the machine that trained (default: this one's CPU model); --history adds w
 cannot say (a setting changed mid-run, e.g. --action-std on a resume) to the history row of the role's card.
 A run resumed from a shipped file continues that file's card (vbcom.card_lineage): its iterations, samples,
 hours, curve and history carry on, and --logs need only name this run's own folders.
+A later checkpoint of the run the shipped file came from (same run folder) keeps that file's history.
 Every input is checked before any file is written; a bad one ends with one line `ship.py: error: ...` and exit status 2.
 """
 from __future__ import annotations
@@ -86,7 +87,7 @@ def main(argv=None) -> dict:
         check_readable_file(args.guard_cfg, "--guard-cfg")
 
     from vbcom.checkpoint import load_checkpoint
-    from vbcom.card_lineage import join_history
+    from vbcom.card_lineage import carry_history, join_history
     from vbcom.model_card import card_facts, plot_curve, write_readme
     from vbcom.shipping import guard_record, shipped_path, write_slim
 
@@ -113,7 +114,8 @@ def main(argv=None) -> dict:
         dest = shipped_path(out, role)
         shown = dest.resolve().relative_to(REPO) if dest.resolve().is_relative_to(REPO) else dest.resolve()
         card, scalars = card_facts(ckpt, logs[role], shown, given[role], args.machine)
-        join_history(card, history.get(role))  # after what the resumed file's card carries
+        carry_history(card, load_checkpoint(dest)["meta"].get("card") if dest.is_file() else None)
+        join_history(card, history.get(role))  # after what the resumed file's (or same run's) card carries
         path = write_slim(given[role], dest, card, guard if role == "vision" else None)
         curve = plot_curve(scalars, out / f"{role}_curve.png",
                            f"{card['robot']} {role}: {card['iterations']} iterations, {card['samples']:,} samples")

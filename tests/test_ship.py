@@ -333,3 +333,20 @@ def test_pack_curve_averages_bins_of_equal_width():
     assert packed == {"reward": {"steps": [1, 4], "values": [3.0, 8.0]}}
     assert unpack_curve(packed) == {"reward": {1: 3.0, 4: 8.0}}
     assert pack_curve({"reward": {0: 1.0, 7: 2.0}}) == {"reward": {"steps": [0, 7], "values": [1.0, 2.0]}}
+
+
+def test_a_later_checkpoint_of_the_shipped_run_keeps_its_history(runs, tmp_path):
+    """A run resumed from its own full-state checkpoint (not from the shipped file) and shipped again: the
+    history written for the earlier file carries on before the new text; a file of another run starts afresh."""
+    first = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
+                        "--run-dir", str(tmp_path / "run"), *SETS])
+    out = tmp_path / "ck" / "g1"
+    ship.main(["--vision", str(first), "--out", str(out), "--no-guard", "--history", "vision=first stretch."])
+    later = train.main(["--robot", "g1", "--policy", "vision", "--num-envs", str(ENVS), "--max-iterations", "1",
+                        "--run-dir", str(tmp_path / "run"), "--resume", str(first), *SETS])
+    assert later.parent == first.parent and load_checkpoint(later)["iter"] == 2
+    ship.main(["--vision", str(later), "--out", str(out), "--no-guard", "--history", "vision=then more."])
+    assert load_checkpoint(out / "vision.pt")["meta"]["card"]["history"] == "first stretch. then more."
+    assert "| history | first stretch. then more. |" in (out.parent / "README.md").read_text()
+    ship.main(["--vision", str(runs["vision"]), "--out", str(out), "--no-guard", "--history", "vision=other run."])
+    assert load_checkpoint(out / "vision.pt")["meta"]["card"]["history"] == "other run."

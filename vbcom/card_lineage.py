@@ -10,6 +10,7 @@ log folders), later ones from this run's logs.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 CURVE_POINTS = 1500  # per series: enough for a 4-panel PNG, small enough to ship in every card
 
@@ -74,3 +75,19 @@ def join_history(card: dict, new: str | None) -> None:
     """Append this ship's --history text to the history the card carries."""
     if new:
         card["history"] = f"{card['history']} {new}" if card.get("history") else new
+
+
+def same_run_earlier(card: dict, shipped: dict | None) -> bool:
+    """Whether the file shipped before (`shipped`, its card) is an earlier checkpoint of the very run that
+    `card` describes (same run folder, fewer iterations), the case of a run resumed from its own
+    full-state checkpoint rather than from the shipped file: its history then carries on as well."""
+    if not shipped or card.get("resumed_from") or not shipped.get("source"):
+        return False
+    same_folder = Path(shipped["source"]).resolve().parent == Path(card["source"]).resolve().parent
+    return same_folder and int(shipped["iterations"]) < int(card["iterations"])
+
+
+def carry_history(card: dict, shipped: dict | None) -> None:
+    """Take over the history of an earlier file of the same run (`same_run_earlier`)."""
+    if same_run_earlier(card, shipped) and shipped.get("history"):
+        card["history"] = shipped["history"]
