@@ -350,3 +350,18 @@ def test_a_later_checkpoint_of_the_shipped_run_keeps_its_history(runs, tmp_path)
     assert "| history | first stretch. then more. |" in (out.parent / "README.md").read_text()
     ship.main(["--vision", str(runs["vision"]), "--out", str(out), "--no-guard", "--history", "vision=other run."])
     assert load_checkpoint(out / "vision.pt")["meta"]["card"]["history"] == "other run."
+
+
+def test_a_same_run_history_also_wins_over_the_resumed_card_it_contains():
+    """A run resumed from shipped file S, shipped as A (S's history + A's text), then shipped again from a
+    later checkpoint of the same run: merge_resumed gives only S's history; A's must carry on."""
+    from vbcom.card_lineage import carry_history
+
+    card = {"source": "runs/r/model_30.pt", "iterations": 30, "history": "S text.", "resumed_from": {"iterations": 10}}
+    carry_history(card, {"source": "runs/r/model_20.pt", "iterations": 20, "history": "S text. A text."})
+    assert card["history"] == "S text. A text."
+    card = {"source": "runs/r/model_30.pt", "iterations": 30, "history": "S text."}
+    carry_history(card, {"source": "runs/other/model_20.pt", "iterations": 20, "history": "other."})
+    assert card["history"] == "S text."  # another run's file: nothing taken
+    carry_history(card, {"source": "runs/r/model_30.pt", "iterations": 30, "history": "S text. again."})
+    assert card["history"] == "S text."  # the same file shipped again: its text is not doubled

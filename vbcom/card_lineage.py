@@ -80,8 +80,9 @@ def join_history(card: dict, new: str | None) -> None:
 def same_run_earlier(card: dict, shipped: dict | None) -> bool:
     """Whether the file shipped before (`shipped`, its card) is an earlier checkpoint of the very run that
     `card` describes (same run folder, fewer iterations), the case of a run resumed from its own
-    full-state checkpoint rather than from the shipped file: its history then carries on as well."""
-    if not shipped or card.get("resumed_from") or not shipped.get("source"):
+    full-state checkpoint rather than from the shipped file: its history then carries on as well. The
+    shipped history already holds what a resumed card (`merge_resumed`) carries, plus that ship's text."""
+    if not shipped or not shipped.get("source"):
         return False
     same_folder = Path(shipped["source"]).resolve().parent == Path(card["source"]).resolve().parent
     return same_folder and int(shipped["iterations"]) < int(card["iterations"])
