@@ -117,6 +117,16 @@ def _load_checkpoints(args) -> dict:
     robots_found = {role: lp.robot for role, lp in shared.items()}
     if len(set(robots_found.values())) > 1:
         raise ValueError(f"checkpoints of different robots: {robots_found}; expected one robot for all")
+    if "vision" in shared and "blind" in shared:
+        import re
+        import warnings
+
+        from vbcom.vbcom_policy import reward_scale_mismatch
+
+        note = reward_scale_mismatch(shared["vision"], shared["blind"])
+        if note:  # said once here, in the header; VBComPolicy would warn again for every batch's composite
+            print(f"note: {note}", flush=True)
+            warnings.filterwarnings("ignore", message=re.escape(note))
     return shared
 
 

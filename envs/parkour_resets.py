@@ -141,7 +141,9 @@ class ResetsMixin:
         if "command_curriculum" in state and self.commands.curriculum is not None:
             self.commands.curriculum.load_state_dict(state["command_curriculum"])
         if "regularisation_curriculum" in state and self.reg_curriculum is not None:
-            self.reg_curriculum.load_state_dict(state["regularisation_curriculum"])
+            note = self.reg_curriculum.load_state_dict(state["regularisation_curriculum"])
+            if note:
+                notes.append(note)
             self.reward_computer.regularisation_scale = self.reg_curriculum.scale
         saved = state.get("terrain_rows")
         if saved is not None and self.curriculum_enabled and self.eval_tiles is None:

@@ -449,3 +449,19 @@ def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the
     assert out["active"].tolist() == [[True, True], [True, False], [True, False]]
     assert out["reward"][:, 1].tolist() == [1, 0, 0] and not out["collision"][1:, 1].any()
     assert out["failed"].tolist() == [False, True]
+
+
+def test_a_pair_on_different_reward_scales_is_noted_once_in_the_header(tmp_path, capsys):
+    # the vision run's penalties weighted x0.3, the blind run's x0.2: their return estimates are not comparable
+    ck = {kind: _tiny_checkpoint("g1", kind, tmp_path / f"{kind}.pt", seed,
+                                 extra=["env.rewards.regularisation_curriculum.enabled=true",
+                                        f"env.rewards.regularisation_curriculum.pin_scale={pin}"])
+          for seed, (kind, pin) in enumerate((("vision", 0.3), ("blind", 0.2)))}
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        play.main(_args(ck, tmp_path / "out", "--methods", "vbcom"))
+    printed = capsys.readouterr().out
+    assert printed.count("note: the return estimators are on different reward scales") == 1
+    assert "x0.3, the blind one x0.2" in printed
+    assert not [w for w in caught if "reward scales" in str(w.message)]  # said once, not per batch

@@ -57,6 +57,22 @@ def test_state_round_trip_and_bad_values():
                        ({"target_below_floor_share": 1.0}, "target_below_floor"), ({"window_s": 0.0}, "window_s")]:
         with pytest.raises(ValueError, match=match):
             RegularisationCurriculumCfg(enabled=True, **bad)
+    for bad in (0.0, 1.2):
+        with pytest.raises(ValueError, match="pin_scale must be in"):
+            RegularisationCurriculumCfg(enabled=True, pin_scale=bad)
+
+
+def test_a_pinned_scale_never_grows_and_replaces_a_saved_one():
+    # every window at share 0: unpinned, each window would grow the scale by 1.5
+    c = curriculum(initial_scale=0.05, growth=1.5, target_below_floor_share=0.25, window_s=2 * DT, pin_scale=0.28)
+    assert c.scale == 0.28
+    none = torch.zeros(4, dtype=torch.bool)
+    assert not any(c.step(none) for _ in range(8))
+    assert c.scale == 0.28 and c.last_share == 0.0
+    note = c.load_state_dict({"scale": 0.21, "advances": 5})
+    assert c.scale == 0.28 and c.advances == 5
+    assert "0.28" in note and "0.21" in note
+    assert curriculum().load_state_dict({"scale": 0.21}) is None
 
 
 def test_scale_weights_the_regularisation_before_the_clip_and_never_the_task_terms():
@@ -108,6 +124,10 @@ def test_env_scales_its_reward_logs_the_scale_and_checkpoints_carry_it():
     resumed = ParkourEnv(env_cfg(reg), g1, num_envs=2, seed=1)
     resumed.load_curriculum_state(state)
     assert resumed.reward_computer.regularisation_scale == pytest.approx(0.4)
+    pinned = ParkourEnv(env_cfg(RegularisationCurriculumCfg(enabled=True, pin_scale=0.25)), g1, num_envs=2, seed=1)
+    notes = pinned.load_curriculum_state(state)
+    assert pinned.reward_computer.regularisation_scale == 0.25
+    assert any("pinned at 0.25" in n and "0.4" in n for n in notes)
     # off (the default): full weights, nothing logged or saved
     plain = ParkourEnv(env_cfg(RegularisationCurriculumCfg()), g1, num_envs=2, seed=0)
     _, _, _, extras = plain.step(torch.zeros(plain.num_envs, plain.num_actions))

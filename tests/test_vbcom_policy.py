@@ -42,11 +42,12 @@ class Const(nn.Module):
         return torch.full((proprio.shape[0], A), self.value)
 
 
-def _loaded(kind, robot="g1", period=50):
+def _loaded(kind, robot="g1", period=50, regularisation_scale=1.0):
     cfg = {"train": {"estimators": {"switch_period": period}},
            "env": {"observations": {"scales": {"dof_vel": 0.05}}}}
     return SimpleNamespace(robot=robot, policy_type=kind, cfg=cfg, obs_dims=SimpleNamespace(num_actions=A),
-                           actor=Actor(kind == "vision"), return_estimator=Estimator())
+                           actor=Actor(kind == "vision"), return_estimator=Estimator(),
+                           regularisation_scale=regularisation_scale)
 
 
 def _inputs(steps, n, seed=0):
@@ -129,3 +130,30 @@ def test_estimators_of_different_switch_periods_are_refused():
     # G_v over T = 5 steps and G_b over T = 50 steps are different quantities: comparing them is meaningless
     with pytest.raises(ValueError, match="vision checkpoint was trained with T = 5, the blind one with T = 50"):
         VBComPolicy.from_loaded(_loaded("vision", period=5), _loaded("blind", period=50))
+
+
+def test_estimators_on_different_reward_scales_are_flagged():
+    # vision trained with its penalties x0.28, blind x0.21: the blind estimate is inflated, say so (a warning:
+    # the pair still composes); within 2 % of each other nothing is said
+    with pytest.warns(UserWarning, match="different reward scales.*x0.28.*x0.21.*pin_scale"):
+        VBComPolicy.from_loaded(_loaded("vision", regularisation_scale=0.28), _loaded("blind", regularisation_scale=0.21))
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        VBComPolicy.from_loaded(_loaded("vision", regularisation_scale=0.28), _loaded("blind", regularisation_scale=0.2795))
+
+
+@pytest.mark.parametrize("reg, saved, expected", [
+    ({"enabled": False, "initial_scale": 0.05}, {"scale": 0.3}, 1.0),  # no curriculum: the paper's full weights
+    ({"enabled": True, "initial_scale": 0.05}, {"scale": 0.3}, 0.3),  # where the run's curriculum stood
+    ({"enabled": True, "initial_scale": 0.05}, None, 0.05),  # enabled, never saved: where it starts
+    ({"enabled": True, "initial_scale": 0.05, "pin_scale": 0.28}, {"scale": 0.3}, 0.28),  # the pin wins
+])
+def test_a_checkpoints_regularisation_scale(reg, saved, expected):
+    from vbcom.checkpoint import LoadedPolicy
+
+    cfg = {"env": {"rewards": {"regularisation_curriculum": reg}}}
+    curriculum = {"regularisation_curriculum": saved} if saved else {}
+    loaded = LoadedPolicy(path=None, robot="g1", policy_type="vision", cfg=cfg, obs_dims=None, iteration=0,
+                          actor=None, return_estimator=None, env_curriculum=curriculum)
+    assert loaded.regularisation_scale == expected

@@ -177,6 +177,19 @@ class LoadedPolicy:
     actor: ActorCore  # (proprio, proprio_history, heightmap) -> deterministic action mean
     return_estimator: ReturnEstimator  # (proprio_history) -> (N,)
     meta: dict | None = None  # the checkpoint's meta (robot, sizes; shipped ones: guard, card)
+    env_curriculum: dict | None = None  # the env's curriculum state saved with it (infos["env_curriculum"])
+
+    @property
+    def regularisation_scale(self) -> float:
+        """The weight of the regularisation terms in the reward it was trained on (and its return estimator
+        estimates): 1 without the regularisation curriculum, else its pin, its saved scale or its initial one."""
+        reg = ((self.cfg.get("env") or {}).get("rewards") or {}).get("regularisation_curriculum") or {}
+        if not reg.get("enabled", False):
+            return 1.0
+        if reg.get("pin_scale") is not None:
+            return float(reg["pin_scale"])
+        saved = (self.env_curriculum or {}).get("regularisation_curriculum")
+        return float(saved["scale"] if saved else reg.get("initial_scale", 1.0))
 
     @property
     def max_joint_speed(self) -> float | None:
@@ -219,6 +232,7 @@ def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
         actor=actor.to(device).eval(),
         return_estimator=return_estimator.to(device).eval(),
         meta=meta,
+        env_curriculum=(ckpt.get("infos") or {}).get("env_curriculum"),
     )
 
 

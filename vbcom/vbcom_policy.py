@@ -7,6 +7,7 @@ diagnostics (G_v, G_b, smoothed G_v, G_th, the chosen policy) are in `diagnostic
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any, Dict, Optional, Tuple
 
 import torch
@@ -51,6 +52,9 @@ class VBComPolicy(nn.Module):
     def from_loaded(cls, vision, blind, num_envs: int = 1, **rule_options: Any) -> "VBComPolicy":
         """Compose two `LoadedPolicy` objects (see `from_checkpoints`)."""
         check_pair(vision, blind)
+        note = reward_scale_mismatch(vision, blind)
+        if note:
+            warnings.warn(note, stacklevel=2)
         valid = sorted(SwitchCfg.__dataclass_fields__)
         unknown = sorted(set(rule_options) - set(valid))
         if unknown:
@@ -101,6 +105,22 @@ def check_pair(vision, blind) -> None:
     if tv != tb:
         raise ValueError(f"return estimators of different switch periods: the vision checkpoint was trained with "
                          f"T = {tv}, the blind one with T = {tb}; expected the same T for both")
+
+
+# relative difference of the two regularisation scales above which the return estimates are not comparable
+SCALE_TOLERANCE = 0.02
+
+
+def reward_scale_mismatch(vision, blind) -> str | None:
+    """A note when the two policies trained on differently weighted regularisation (the regularisation
+    curriculum stopped at different scales): each return estimator estimates its own run's reward, so the
+    rule would compare two yardsticks and favour the lighter penalties. None when they agree (within 2 %)."""
+    sv, sb = vision.regularisation_scale, blind.regularisation_scale
+    if abs(sv - sb) <= SCALE_TOLERANCE * max(sv, sb):
+        return None
+    return (f"the return estimators are on different reward scales: the vision policy trained with its "
+            f"regularisation weighted x{sv:.3g}, the blind one x{sb:.3g}, so G_v and G_b are not comparable "
+            f"(train both with env.rewards.regularisation_curriculum.pin_scale at one value)")
 
 
 def _robot_name(loaded) -> str:

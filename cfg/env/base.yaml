@@ -106,3 +106,5 @@ rewards:                    # the other reward parameters keep their defaults (e
     target_below_floor_share: 0.25  # grows while at most a quarter of the steps lie below the clip's floor
     growth: 1.1               # x per move: 0.05 -> 1 in 32 moves
     window_s: 5.0             # s of simulated time per judgement (~10 iterations of 24 steps)
+    pin_scale: null           # a value in (0, 1] holds the scale there, over a resumed run's too: put a vision and
+                              # a blind run on one reward scale before composing them (VB-Com compares returns)

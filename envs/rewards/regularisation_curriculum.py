@@ -17,6 +17,11 @@ scale grows by `growth` (capped at 1). It never shrinks, as legged_gym's curricu
 scale is part of the env's curriculum state, which checkpoints carry, so a resumed run continues where it
 stopped; a run resumed from a checkpoint without it starts at `initial_scale`. The per-term episode logs
 stay at the full weights; `Parkour/regularisation_scale` logs the scale.
+
+`pin_scale` holds the scale at one value, also over a saved one: VB-Com compares the return estimates of two
+separately trained policies, and each estimate is in its run's reward units, so two runs whose curricula
+stopped at different scales (G1 vision 0.28, blind 0.21) estimate on different yardsticks (the one with the
+lighter penalties looks better). Pinning both runs at one scale for their last iterations puts them on one.
 """
 from __future__ import annotations
 
@@ -39,6 +44,8 @@ class RegularisationCurriculumCfg:
     growth: float = 1.1
     # simulated seconds per judgement
     window_s: float = 5.0
+    # hold the scale here (in (0, 1]; replaces a resumed run's saved scale, never grows); null: the curriculum
+    pin_scale: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.initial_scale <= 1.0:
@@ -51,6 +58,9 @@ class RegularisationCurriculumCfg:
             raise ValueError(f"rewards.regularisation_curriculum.growth must be > 1, got {self.growth}")
         if not self.window_s > 0.0:
             raise ValueError(f"rewards.regularisation_curriculum.window_s must be > 0 s, got {self.window_s}")
+        if self.pin_scale is not None and not 0.0 < self.pin_scale <= 1.0:
+            raise ValueError(f"rewards.regularisation_curriculum.pin_scale must be in (0, 1] or null, "
+                             f"got {self.pin_scale}")
 
 
 class RegularisationCurriculum:
@@ -59,7 +69,7 @@ class RegularisationCurriculum:
     def __init__(self, cfg: RegularisationCurriculumCfg, dt: float):
         self.cfg = cfg
         self.window_steps = max(1, int(math.ceil(cfg.window_s / dt - 1e-6)))
-        self.scale = float(cfg.initial_scale)
+        self.scale = float(cfg.initial_scale if cfg.pin_scale is None else cfg.pin_scale)
         self.advances = 0
         self._steps = 0
         self._below: torch.Tensor | float = 0.0
@@ -74,6 +84,8 @@ class RegularisationCurriculum:
             return False
         self.last_share = float(self._below) / self._steps
         self._steps, self._below = 0, 0.0
+        if self.cfg.pin_scale is not None:
+            return False
         if self.last_share <= self.cfg.target_below_floor_share and self.scale < 1.0:
             self.scale = min(1.0, self.scale * self.cfg.growth)
             self.advances += 1
@@ -83,9 +95,13 @@ class RegularisationCurriculum:
     def state_dict(self) -> dict:
         return {"scale": self.scale, "advances": self.advances}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict) -> str | None:
+        """Restore a saved scale; under `pin_scale` the pin wins, and the returned note says what it replaced."""
         scale = float(state["scale"])
         if not 0.0 < scale <= 1.0:
             raise ValueError(f"regularisation curriculum scale must be in (0, 1], got {scale}")
-        self.scale = scale
         self.advances = int(state.get("advances", 0))
+        if self.cfg.pin_scale is not None:
+            return f"regularisation scale pinned at {self.scale:g} (the checkpoint's: {scale:g})"
+        self.scale = scale
+        return None
