@@ -209,6 +209,29 @@ def test_evaluation_env_has_no_training_noise_on_the_proprioception():
     assert trained["observations"]["noise"]["enabled"] is True  # the checkpoint's configuration is left as it is
 
 
+def test_evaluation_rewards_are_at_the_papers_full_weights_whatever_the_training_scale():
+    # a run whose regularisation curriculum was pinned at 0.3: its table's Rewards column must not be weighted
+    # by 0.3 (nor by the curriculum's initial 0.05, which a fresh env would start at)
+    from envs.config import EnvCfg
+    from envs.rewards.regularisation_curriculum import RegularisationCurriculumCfg
+    from robots.configclass import to_dict
+    from vbcom.evaluation.protocol import EvalCfg
+    from vbcom.evaluation.runner import eval_env_cfg
+
+    trained = to_dict(EnvCfg())
+    trained["rewards"]["regularisation_curriculum"] = to_dict(RegularisationCurriculumCfg(enabled=True, pin_scale=0.3))
+    trained["terrain"].update(num_rows=2, num_cols=4, max_init_level=1)
+    env_cfg = eval_env_cfg({"env": trained}, EvalCfg())
+    assert env_cfg.rewards.regularisation_curriculum.enabled is False
+    assert trained["rewards"]["regularisation_curriculum"]["enabled"] is True
+    import robots
+    from envs.parkour_env import ParkourEnv
+
+    env = ParkourEnv(env_cfg, robots.load("g1"), num_envs=2, seed=0)
+    assert env.reg_curriculum is None and env.reward_computer.regularisation_scale == 1.0
+    env.close()
+
+
 def test_evaluation_physics_threads_replace_the_checkpoints_only_when_given():
     from envs.config import EnvCfg
     from robots.configclass import to_dict

@@ -35,8 +35,10 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     (terrain or command), the paper's feature sizes (gaps, hurdles, obstacles) at every level, no training
     noise on the proprioception (envs.observations.ProprioNoiseCfg: off for evaluation; the only deficiency
     evaluated is the perception noise of the setting), the actor heightmap on (the composite needs it), the
-    protocol's episode length, one fixed speed command (`command_lin_vel`) and no pushes (the paper's
-    tables are read without external disturbances).
+    protocol's episode length, one fixed speed command (`command_lin_vel`), no pushes (the paper's
+    tables are read without external disturbances) and the reward at the paper's full weights (no
+    regularisation curriculum: the Rewards column is one yardstick for every checkpoint, whatever scale its
+    training stopped at).
 
     What stays randomised, from the repeat's seed: the startup domain randomisation (friction, added mass,
     CoM offset), motor strength at each reset when configured, the spawn noise (init_state) and the
@@ -46,6 +48,8 @@ def eval_env_cfg(train_cfg: dict, eval_cfg: EvalCfg) -> EnvCfg:
     env["commands"] = {**env.get("commands", {}),
                        "lin_vel_range": [float(eval_cfg.command_lin_vel)] * 2, "resampling_time_s": 0.0,
                        "curriculum": {**env.get("commands", {}).get("curriculum", {}), "enabled": False}}
+    rewards = env.setdefault("rewards", {})
+    rewards["regularisation_curriculum"] = {**rewards.get("regularisation_curriculum", {}), "enabled": False}
     env["perception"] = {**env.get("perception", {}), "mode": "eval", "eval_noise": "gaussian", "eval_level": 0.0}
     observations = env.setdefault("observations", {})
     observations["noise"] = {**observations.get("noise", {}), "enabled": False}
