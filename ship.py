@@ -130,9 +130,24 @@ def main(argv=None) -> dict:
     elif "vision" in written:
         print(f"no joint-speed guard stored in {written['vision']} (--no-guard): VBComPolicy uses SwitchCfg's "
               f"default until `python play.py --vision {written['vision']} --calibrate-guard --write`", flush=True)
+    note = _pair_note(out)
+    if note:
+        print(f"note: {note}", flush=True)
     readme = write_readme(out.parent)
     print(f"wrote {readme}", flush=True)
-    return {"paths": written, "readme": readme}
+    return {"paths": written, "readme": readme, "pair_note": note}
+
+
+def _pair_note(folder: Path) -> str | None:
+    """The shipped vision and blind pair's reward-scale mismatch, if they are both there and disagree."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.shipping import shipped_checkpoints
+    from vbcom.vbcom_policy import reward_scale_mismatch
+
+    found = shipped_checkpoints(folder)
+    if not {"vision", "blind"} <= set(found):
+        return None
+    return reward_scale_mismatch(load_policy(found["vision"]), load_policy(found["blind"]))
 
 
 if __name__ == "__main__":

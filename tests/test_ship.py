@@ -365,3 +365,16 @@ def test_a_same_run_history_also_wins_over_the_resumed_card_it_contains():
     assert card["history"] == "S text."  # another run's file: nothing taken
     carry_history(card, {"source": "runs/r/model_30.pt", "iterations": 30, "history": "S text. again."})
     assert card["history"] == "S text."  # the same file shipped again: its text is not doubled
+
+
+def test_ship_notes_a_pair_whose_estimators_trained_on_different_reward_weights(runs, tmp_path, capsys):
+    # the shipped folder's vision (regularisation curriculum off: weight 1) and a blind pinned at 0.3
+    blind = _train(tmp_path / "blind_pinned", "blind", "--set", "env.rewards.regularisation_curriculum.enabled=true",
+                   "--set", "env.rewards.regularisation_curriculum.pin_scale=0.3")
+    out = tmp_path / "ck" / "g1"
+    same = ship.main(["--vision", str(runs["vision"]), "--blind", str(runs["blind"]), "--out", str(out), "--no-guard"])
+    assert same["pair_note"] is None
+    res = ship.main(["--blind", str(blind), "--out", str(out)])
+    assert "x1, the blind one x0.3" in res["pair_note"]
+    assert "note: the return estimators are on different reward scales" in capsys.readouterr().out
+    assert "x0.3 of the paper's weights" in (tmp_path / "ck" / "README.md").read_text()

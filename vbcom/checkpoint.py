@@ -181,15 +181,9 @@ class LoadedPolicy:
 
     @property
     def regularisation_scale(self) -> float:
-        """The weight of the regularisation terms in the reward it was trained on (and its return estimator
-        estimates): 1 without the regularisation curriculum, else its pin, its saved scale or its initial one."""
-        reg = ((self.cfg.get("env") or {}).get("rewards") or {}).get("regularisation_curriculum") or {}
-        if not reg.get("enabled", False):
-            return 1.0
-        if reg.get("pin_scale") is not None:
-            return float(reg["pin_scale"])
-        saved = (self.env_curriculum or {}).get("regularisation_curriculum")
-        return float(saved["scale"] if saved else reg.get("initial_scale", 1.0))
+        """The weight of the regularisation terms in the reward it was trained on (its return estimator's
+        units); see `regularisation_scale`."""
+        return regularisation_scale(self.cfg, self.env_curriculum)
 
     @property
     def max_joint_speed(self) -> float | None:
@@ -210,6 +204,19 @@ class LoadedPolicy:
 
 def _prefixed(state: dict, prefix: str) -> dict:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+def regularisation_scale(cfg: dict, env_curriculum: dict | None) -> float:
+    """The regularisation terms' weight in a checkpoint's training reward, from its resolved `cfg` and its
+    saved env curriculum state: 1 without the regularisation curriculum, else its pin, its saved scale or
+    its initial one."""
+    reg = ((cfg.get("env") or {}).get("rewards") or {}).get("regularisation_curriculum") or {}
+    if not reg.get("enabled", False):
+        return 1.0
+    if reg.get("pin_scale") is not None:
+        return float(reg["pin_scale"])
+    saved = (env_curriculum or {}).get("regularisation_curriculum")
+    return float(saved["scale"] if saved else reg.get("initial_scale", 1.0))
 
 
 def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:

@@ -233,7 +233,8 @@ def _level_text(card: dict) -> str:
     return f"{tl:.2f} (mean row {tl * top:.1f} of 0-{top}); highest mean TL {card['terrain_level_max']:.2f}"
 
 
-def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
+def card_section(role: str, meta: dict, folder: Path, root: Path, reward_scale: float | None = None) -> str:
+    """`reward_scale`: the regularisation weight of its training reward (vbcom.checkpoint.regularisation_scale)."""
     card, guard = meta.get("card") or {}, meta.get("guard")
     rel = folder.relative_to(root)
     lines = [f"## {meta['robot']} {role} (`{rel}/{role}.pt`)", ""]
@@ -266,6 +267,9 @@ def card_section(role: str, meta: dict, folder: Path, root: Path) -> str:
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
                                             f"{src['iterations']} iterations; train.py --init-from{fold}); "
                                             "the iterations and samples above are this run's own"))
+    if reward_scale is not None:
+        rows.append(("regularisation weight of its reward", f"x{reward_scale:.3g} of the paper's weights (its return "
+                     "estimator's units: VBComPolicy compares a vision and a blind estimate only on one weight)"))
     if card.get("history"):
         rows.append(("history", card["history"]))
     if guard:
@@ -309,12 +313,15 @@ def write_readme(root: str | Path) -> Path:
     """checkpoints/README.md: the header and one section per shipped checkpoint under `root`."""
     import torch
 
+    from vbcom.checkpoint import regularisation_scale
+
     root = Path(root)
     sections = [HEADER]
     for folder in sorted(p for p in root.iterdir() if p.is_dir()):
         for role, path in shipped_checkpoints(folder).items():
-            meta = torch.load(path, map_location="cpu", weights_only=True)["meta"]
-            sections.append(card_section(role, meta, folder, root))
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+            scale = regularisation_scale(ckpt["config"], (ckpt.get("infos") or {}).get("env_curriculum"))
+            sections.append(card_section(role, ckpt["meta"], folder, root, scale))
     path = root / "README.md"
     path.write_text("\n".join(sections))
     return path
