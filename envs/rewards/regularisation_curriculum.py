@@ -20,8 +20,9 @@ stay at the full weights; `Parkour/regularisation_scale` logs the scale.
 
 `pin_scale` holds the scale at one value, also over a saved one: VB-Com compares the return estimates of two
 separately trained policies, and each estimate is in its run's reward units, so two runs whose curricula
-stopped at different scales (G1 vision 0.28, blind 0.21) estimate on different yardsticks (the one with the
-lighter penalties looks better). Pinning both runs at one scale for their last iterations puts them on one.
+stopped at different scales (the G1 vision and blind files shipped 2026-12-20: 0.25 and 0.21) estimate on
+different yardsticks (all else equal, the one with the lighter penalties looks better). Pinning both runs at
+one scale for their last iterations puts them on one.
 """
 from __future__ import annotations
 
