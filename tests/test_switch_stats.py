@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from vbcom.evaluation.switch_stats import pooled_switch_stats, switch_stats
+from vbcom.evaluation.switch_stats import pooled_switch_stats, switch_causes, switch_stats
 
 T, F = True, False
 
@@ -37,3 +37,20 @@ def test_pooling_pads_the_shorter_setting_with_inactive_steps():
     assert out["vision_steps"] == pytest.approx(100 * 2 / 4)
     assert out["switches_per_episode"] == pytest.approx(0.5)
     assert out["fails_under_vision"] == pytest.approx(100.0)
+
+
+def test_switch_causes_classify_each_switch_to_blind_by_the_estimates_at_its_step():
+    # robot 0: V B V B: to blind at step 1 (G_b 0.9 >= smoothed G_v 0.5: comparison) and at step 3
+    # (G_b 0.2 < 0.6 but <= G_th 0.3: threshold). Robot 1: V V then inactive B (auto-reset): not a switch
+    use_vision = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
+    active = np.array([[T, T], [T, T], [T, F], [T, F]])
+    g_b = np.array([[0.5, 0.5], [0.9, 0.5], [0.5, 0.0], [0.2, 0.0]])
+    g_v_smooth = np.array([[0.6, 0.6], [0.5, 0.6], [0.6, 0.6], [0.6, 0.6]])
+    g_th = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.3, 0.0]])
+    out = switch_causes({"use_vision": use_vision, "active": active, "g_b": g_b, "g_v_smooth": g_v_smooth,
+                         "g_th": g_th})
+    assert out["to_blind"] == 2 and out["to_blind_per_episode"] == 1.0
+    assert out["by_comparison"] == 0.5 and out["by_threshold"] == 0.5
+    never = switch_causes({"use_vision": np.ones((2, 1)), "active": np.ones((2, 1), bool), "g_b": np.zeros((2, 1)),
+                           "g_v_smooth": np.zeros((2, 1)), "g_th": np.zeros((2, 1))})
+    assert never["to_blind"] == 0 and math.isnan(never["by_threshold"])

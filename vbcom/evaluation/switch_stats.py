@@ -11,6 +11,10 @@ Inputs (numpy): `use_vision` (S, N) bool, the action sent at each step was the v
   active steps;
 - fails under vision (%) = 100 * failed episodes whose last step was acted by the vision policy / failed
   episodes; NaN when no episode failed.
+
+`switch_causes` says which half of the rule sent the composite to blind, from the trace's estimates at each
+switch step: the comparison (G_b at or above the smoothed G_v: the estimators prefer blind) or the threshold
+alone (G_b below G_th: a sudden fall of G_b, the collisions the paper's threshold is for).
 """
 from __future__ import annotations
 
@@ -48,3 +52,21 @@ def pooled_switch_stats(traces: list[dict], failed: list[np.ndarray]) -> dict[st
     use_vision = np.concatenate([pad_steps(np.asarray(t["use_vision"]) > 0.5, steps) for t in traces], axis=1)
     active = np.concatenate([pad_steps(np.asarray(t["active"], dtype=bool), steps) for t in traces], axis=1)
     return switch_stats(use_vision, active, np.concatenate(failed))
+
+
+def switch_causes(trace: dict) -> dict[str, float]:
+    """Switches to blind in one setting's `trace` (use_vision, active, g_b, g_v_smooth, g_th; (S, N) each)
+    and the share of them made by the comparison (G_b >= smoothed G_v) and by the threshold alone
+    (G_b < smoothed G_v and G_b <= G_th); the shares are NaN without a switch to blind."""
+    use_vision = np.asarray(trace["use_vision"]) > 0.5
+    active = np.asarray(trace["active"], dtype=bool)
+    to_blind = use_vision[:-1] & ~use_vision[1:] & active[:-1] & active[1:]
+    steps, robots = np.nonzero(to_blind)
+    steps = steps + 1  # the step whose estimates chose blind
+    g_b = np.asarray(trace["g_b"])[steps, robots]
+    comparison = g_b >= np.asarray(trace["g_v_smooth"])[steps, robots]
+    threshold = ~comparison & (g_b <= np.asarray(trace["g_th"])[steps, robots])
+    n = len(steps)
+    return {"to_blind": n, "to_blind_per_episode": n / active.shape[1],
+            "by_comparison": float(comparison.mean()) if n else float("nan"),
+            "by_threshold": float(threshold.mean()) if n else float("nan")}
