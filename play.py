@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -118,14 +120,11 @@ def _load_checkpoints(args) -> dict:
     if len(set(robots_found.values())) > 1:
         raise ValueError(f"checkpoints of different robots: {robots_found}; expected one robot for all")
     if "vision" in shared and "blind" in shared:
-        import re
-        import warnings
-
         from vbcom.vbcom_policy import reward_scale_mismatch
 
         note = reward_scale_mismatch(shared["vision"], shared["blind"])
         if note:  # said once here, in the header; VBComPolicy would warn again for every batch's composite
-            print(f"note: {note}", flush=True)
+            print(f"note: {note}", flush=True)  # (the filter lasts for this main() call only)
             warnings.filterwarnings("ignore", message=re.escape(note))
     return shared
 
@@ -220,6 +219,12 @@ def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
 
 
 def main(argv=None) -> dict:
+    """Evaluate (or calibrate, export, render); warning filters set on the way end with the call."""
+    with warnings.catch_warnings():
+        return _main(argv)
+
+
+def _main(argv=None) -> dict:
     args = build_parser().parse_args(argv)  # before torch and matplotlib load: argument errors are instant
 
     from vbcom import plots

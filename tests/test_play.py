@@ -484,7 +484,11 @@ def test_a_pair_on_different_reward_scales_is_noted_once_in_the_header(tmp_path,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         play.main(_args(ck, tmp_path / "out", "--methods", "vbcom"))
+        left = list(warnings.filters)
     printed = capsys.readouterr().out
+    note = next(line[len("note: "):] for line in printed.splitlines() if line.startswith("note: the return"))
+    # the silencing ends with the call: no filter left behind that would hide the warning from a notebook
+    assert not [f for f in left if f[0] == "ignore" and f[1] is not None and f[1].match(note)]
     assert printed.count("note: the return estimators are on different reward scales") == 1
     assert "x0.3, the blind one x0.2" in printed
     assert not [w for w in caught if "reward scales" in str(w.message)]  # said once, not per batch
