@@ -4,7 +4,7 @@
                    [--methods vbcom,vision,blind,noisy] [--noise gaussian,forward,lateral,floating,zero]
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
-                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard [--write]]
+                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard [--write]] [--return-accuracy]
 
 Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
 Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
@@ -92,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "joint speed on the evaluation terrains, clean perception) and exit")
     p.add_argument("--write", action="store_true", help="with --calibrate-guard: store the value in the vision "
                    "checkpoint's meta, where VBComPolicy finds it by default")
+    p.add_argument("--return-accuracy", action="store_true",
+                   help="measure how well each given policy's return estimator predicts the return it then collects "
+                        "(alone, clean perception, the protocol's terrains and level; "
+                        "vbcom/evaluation/return_accuracy.py) and exit")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
@@ -235,6 +239,8 @@ def _main(argv=None) -> dict:
     # every check before any work: options, protocol, output paths, checkpoints
     if args.write and not args.calibrate_guard:
         raise ValueError("--write stores the joint-speed guard: use it with --calibrate-guard")
+    if args.return_accuracy and args.calibrate_guard:
+        raise ValueError("--return-accuracy and --calibrate-guard are separate runs; give one of them")
     shipped = _use_shipped(args)
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
@@ -246,7 +252,8 @@ def _main(argv=None) -> dict:
                "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s",
                "physics_threads": "--threads"}
     cfg = load_eval_cfg(check_readable_file(args.cfg, "--cfg"), overrides, sources)
-    if shipped and args.methods is None and not args.calibrate_guard:  # only the methods that are shipped
+    # with the shipped files and no --methods: only the methods that are shipped (calibrations use any role)
+    if shipped and args.methods is None and not (args.calibrate_guard or args.return_accuracy):
         from vbcom.evaluation.methods import ROLES as METHOD_ROLES
 
         kept = [m for m in cfg.methods if all(r in shipped for r in METHOD_ROLES[m])]
@@ -289,6 +296,14 @@ def _main(argv=None) -> dict:
 
                 print(f"updated {write_readme(SHIPPED_DIR)}", flush=True)
         return {"guard": result}
+    if args.return_accuracy:
+        from vbcom.evaluation import return_accuracy
+
+        results = [return_accuracy.measure(lp, role, cfg, progress=not args.no_progress) for role, lp in shared.items()]
+        paths = return_accuracy.write_report(results, out)
+        print(paths["accuracy_md"].read_text())
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+        return {"return_accuracy": results, "paths": paths}
     specs = method_specs(cfg, args)
     paths = {}
     if args.export:

@@ -256,3 +256,23 @@ def plot_training_curves(log_dirs: dict[str, Path], path: Path,
             ax.legend(fontsize=7)
             _sane_limits(ax, [v for _, y in series[tag].values() for v in y], percent=False)
     return _save(fig, path)
+
+
+def plot_return_accuracy(results: list[dict], path: Path) -> Path:
+    """Bars per terrain: each policy's mean estimated return beside the mean return it realised."""
+    terrains = [k for k, v in results[0].items() if isinstance(v, dict)] if results else []
+    fig, ax = plt.subplots(figsize=(2.2 * max(1, len(terrains)) + 2.0, 3.8))
+    x = np.arange(len(terrains))
+    bars = [(p, res, kind) for p, res in enumerate(results) for kind in ("estimate", "realised")]
+    width = 0.8 / max(1, len(bars))
+    for i, (p, res, kind) in enumerate(bars):  # one colour per policy; realised hatched and paler
+        values = [res[t][kind] for t in terrains]
+        ax.bar(x + (i - (len(bars) - 1) / 2) * width, values, width, label=f"{res['role']} {kind}",
+               color=f"C{p}", hatch="" if kind == "estimate" else "//", alpha=0.9 if kind == "estimate" else 0.45)
+    ax.set_xticks(x, terrains)
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.set_ylabel("return (lambda window, training reward)")
+    level = results[0]["terrain_level"] if results else ""
+    ax.set_title(f"return estimates against realised returns, TL {level}, clean perception")
+    ax.legend(fontsize=8, ncol=2)
+    return _save(fig, path)
