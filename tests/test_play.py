@@ -55,7 +55,7 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
     assert "| 100% noise | VB-Com |" in table and "| Goals Completed(%) |" in table
     # how VB-Com used its policies: the CSV's per-setting values (one terrain, noise type and repeat per
     # level here) are the switching table's rows; single policies have none
-    assert "## VB-Com switching" in table
+    assert "## VB-Com switching" in table and "| To Blind by G_th(%) |" in table
     for r in rows:
         share = float(r["vision_steps"])
         assert (0.0 <= share <= 100.0) if r["method"] == "VB-Com" else np.isnan(share)

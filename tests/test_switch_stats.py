@@ -30,13 +30,27 @@ def test_no_failure_gives_nan_share_and_bad_shapes_are_refused():
         switch_stats(np.ones((2, 1), bool), np.zeros((2, 1), bool), np.zeros(1, bool))
 
 
+def _estimates(steps, g_b):
+    """Estimate columns of a one-robot trace: smoothed G_v 0.6 and G_th 0.3 throughout, G_b as given."""
+    return {"g_b": np.array(g_b, dtype=float).reshape(steps, 1), "g_v_smooth": np.full((steps, 1), 0.6),
+            "g_th": np.full((steps, 1), 0.3)}
+
+
 def test_pooling_pads_the_shorter_setting_with_inactive_steps():
-    a = {"use_vision": np.array([[1.0], [0.0], [0.0]]), "active": np.array([[T], [T], [T]])}  # 1 of 3, 1 switch
-    b = {"use_vision": np.array([[1.0]]), "active": np.array([[T]])}  # 1 of 1, failed under vision
+    # a: 1 of 3 steps vision, one switch to blind at step 1 with G_b 0.2 (< 0.6 and <= G_th 0.3: threshold)
+    a = {"use_vision": np.array([[1.0], [0.0], [0.0]]), "active": np.array([[T], [T], [T]]),
+         **_estimates(3, [0.5, 0.2, 0.2])}
+    b = {"use_vision": np.array([[1.0]]), "active": np.array([[T]]), **_estimates(1, [0.5])}  # failed under vision
     out = pooled_switch_stats([a, b], [np.array([F]), np.array([T])])
     assert out["vision_steps"] == pytest.approx(100 * 2 / 4)
     assert out["switches_per_episode"] == pytest.approx(0.5)
     assert out["fails_under_vision"] == pytest.approx(100.0)
+    assert out["blind_by_threshold"] == pytest.approx(100.0)
+    # the same switch made by the comparison (G_b 0.9 >= 0.6) counts 0 % for the threshold
+    a_cmp = {**a, **_estimates(3, [0.5, 0.9, 0.9])}
+    assert pooled_switch_stats([a_cmp, b], [np.array([F]), np.array([T])])["blind_by_threshold"] == 0.0
+    # no switch to blind at all: NaN, which the table prints as n/a
+    assert math.isnan(pooled_switch_stats([b], [np.array([T])])["blind_by_threshold"])
 
 
 def test_switch_causes_classify_each_switch_to_blind_by_the_estimates_at_its_step():

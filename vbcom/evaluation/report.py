@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 
 from vbcom.evaluation.recorder import ACTION_RATE_KEY, pool
-from vbcom.evaluation.switch_stats import SWITCH_STATS, SWITCH_TITLES, pooled_switch_stats, switch_stats
+from vbcom.evaluation.switch_stats import SWITCH_STATS, SWITCH_TITLES, pooled_switch_stats, trace_switch_stats
 from vbcom.metrics import METRICS, aggregate, setting_metrics
 
 METRIC_TITLES = {
@@ -120,7 +120,7 @@ def per_setting_rows(results: list[SettingResult], num_goals: int) -> list[dict]
         row["action_rate"] = float(np.nanmean(rate)) if finite else float("nan")
         # VB-Com only (NaN for a single policy): how it used vision and blind (switch_stats.py)
         if r.trace is not None:
-            row.update(switch_stats(r.trace["use_vision"] > 0.5, r.trace["active"], r.arrays["failed"]))
+            row.update(trace_switch_stats(r.trace, r.arrays["failed"]))
         else:
             row.update({k: float("nan") for k in SWITCH_STATS})
         rows.append(row)
@@ -149,8 +149,9 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
             "pooled over noise types and terrains"
         parts += [f"## VB-Com switching ({pooled})", "",
                   "Not in the paper's tables: the share of steps acted by the vision policy, the switches per "
-                  "episode, and of the failed episodes the share whose last step the vision policy acted "
-                  "(vbcom/evaluation/switch_stats.py).", "", switching, ""]
+                  "episode, of the failed episodes the share whose last step the vision policy acted, and of "
+                  "the switches to blind the share made by the threshold alone (G_b <= G_th while still below "
+                  "the smoothed G_v; the rest by the comparison) (vbcom/evaluation/switch_stats.py).", "", switching, ""]
     paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
     paths["table"].write_text("\n".join(parts))
     rows = per_setting_rows(results, num_goals)

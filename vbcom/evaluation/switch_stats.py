@@ -14,7 +14,9 @@ Inputs (numpy): `use_vision` (S, N) bool, the action sent at each step was the v
 
 `switch_causes` says which half of the rule sent the composite to blind, from the trace's estimates at each
 switch step: the comparison (G_b at or above the smoothed G_v: the estimators prefer blind) or the threshold
-alone (G_b below G_th: a sudden fall of G_b, the collisions the paper's threshold is for).
+alone (G_b below G_th: a sudden fall of G_b, the collisions the paper's threshold is for). `trace_switch_stats`
+adds its threshold share to the three above as "switches to blind by G_th (%)": the switching table's
+last column.
 """
 from __future__ import annotations
 
@@ -22,9 +24,10 @@ import numpy as np
 
 from vbcom.evaluation.recorder import pad_steps
 
-SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision")
+SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision", "blind_by_threshold")
 SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
-                 "fails_under_vision": "Fails under Vision(%)"}
+                 "fails_under_vision": "Fails under Vision(%)", "blind_by_threshold": "To Blind by G_th(%)"}
+TRACE_INPUTS = ("use_vision", "active", "g_b", "g_v_smooth", "g_th")  # what trace_switch_stats reads
 
 
 def switch_stats(use_vision, active, failed) -> dict[str, float]:
@@ -46,12 +49,19 @@ def switch_stats(use_vision, active, failed) -> dict[str, float]:
     }
 
 
+def trace_switch_stats(trace: dict, failed) -> dict[str, float]:
+    """`switch_stats` of one recorded trace (TRACE_INPUTS, (S, N) each) plus `blind_by_threshold`: the share
+    (%) of its switches to blind made by the threshold alone (`switch_causes`; NaN without such a switch)."""
+    out = switch_stats(np.asarray(trace["use_vision"]) > 0.5, trace["active"], failed)
+    out["blind_by_threshold"] = 100.0 * switch_causes(trace)["by_threshold"]
+    return out
+
+
 def pooled_switch_stats(traces: list[dict], failed: list[np.ndarray]) -> dict[str, float]:
-    """`switch_stats` over the episodes of several settings (traces of different lengths padded inactive)."""
-    steps = max(t["use_vision"].shape[0] for t in traces)
-    use_vision = np.concatenate([pad_steps(np.asarray(t["use_vision"]) > 0.5, steps) for t in traces], axis=1)
-    active = np.concatenate([pad_steps(np.asarray(t["active"], dtype=bool), steps) for t in traces], axis=1)
-    return switch_stats(use_vision, active, np.concatenate(failed))
+    """`trace_switch_stats` over the episodes of several settings (traces of different lengths padded inactive)."""
+    steps = max(np.asarray(t["use_vision"]).shape[0] for t in traces)
+    merged = {k: np.concatenate([pad_steps(np.asarray(t[k]), steps) for t in traces], axis=1) for k in TRACE_INPUTS}
+    return trace_switch_stats(merged, np.concatenate(failed))
 
 
 def switch_causes(trace: dict) -> dict[str, float]:
