@@ -84,8 +84,6 @@ def _naive_targets(rewards, dones, gamma, horizon, lam):
 
 
 def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # noqa: F811
-    import robots
-    from envs.parkour_env import ParkourEnv
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.methods import MethodSpec, build_method
     from vbcom.evaluation.protocol import EvalCfg
@@ -100,7 +98,7 @@ def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # n
     res = ra.measure(blind, "blind", cfg, tail_discount=0.9)
     tail = ra.tail_steps(0.99, 0.9)
     # replay the same batch and compute the realised targets from the definition
-    env = ParkourEnv(env_cfg, robots.load("g1"), num_envs=4, device="cpu", seed=cfg.seed)
+    env = ra.training_reward_env(blind, cfg, 4)
     method = build_method(MethodSpec("blind"), {"blind": blind}, env.num_envs)
     terrain, seed = terrain_batches(cfg)[0]
     env.perception.set_noise("gaussian", 0.0)
@@ -131,6 +129,19 @@ def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # n
         assert res[kind]["realised"] == pytest.approx(sum(tgt_vals) / len(tgt_vals), rel=1e-5, abs=1e-6)
         assert res[kind]["estimate"] == pytest.approx(sum(est_vals) / len(est_vals), rel=1e-5, abs=1e-6)
     assert res["all"]["steps"] == res["hurdle"]["steps"] + res["obstacle"]["steps"]
+
+
+def test_the_reward_is_the_checkpoints_own(tmp_path):
+    """Reward weights set for the run (`--set robot.reward_weights.*`) are paid, not the robot YAML's."""
+    from test_play import _tiny_checkpoint
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.protocol import EvalCfg
+
+    path = _tiny_checkpoint("g1", "blind", tmp_path / "b.pt", 0, extra=["robot.reward_weights.tracking_yaw=0.5",
+                                                                        "robot.reward_weights.feet_edge=-1.0"])
+    env = ra.training_reward_env(load_policy(path), EvalCfg(max_episode_s=0.4), 2)
+    weights = env.robot.reward_weights
+    assert weights["tracking_yaw"] == 0.5 and weights["feet_edge"] == -1.0  # cfg/robot/g1.yaml: 2.0 and 0.0
 
 
 def test_play_return_accuracy_writes_the_report(checkpoints, tmp_path):  # noqa: F811

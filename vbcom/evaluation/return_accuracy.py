@@ -4,8 +4,9 @@ VB-Com acts on the comparison of two estimates, G_v > G_b; that says the vision 
 only if both estimators are unbiased in one unit. The estimator learns the lambda-weighted window of GAE
 returns over [t, t + T] (`vbcom.return_targets`). Its realised counterpart here: the policy acts alone on
 the protocol's terrains at the protocol's level (clean perception, deterministic actions), the reward is
-computed at the checkpoint's own regularisation weight (the units its estimator learnt, not the evaluation's
-full weights), the discounted return-to-go G_n = sum_k gamma^k r_{n+k} runs to the episode's end, and the
+the checkpoint's own: its robot configuration's reward weights (a `--set robot.reward_weights.*` of its run
+included) and its regularisation weight, the units its estimator learnt (play.py's Table I instead scores
+every method with the robot YAML's weights at full regularisation, the paper's table), the discounted return-to-go G_n = sum_k gamma^k r_{n+k} runs to the episode's end, and the
 target is the same window of G_n (`lambda_return_targets`, T and lambda of the checkpoint).
 
 A failure ends the return (training does not bootstrap it either). A time-out or a completed course is
@@ -77,6 +78,18 @@ def accuracy_stats(estimates: torch.Tensor, targets: torch.Tensor, mask: torch.T
             "slope": slope, "correlation": corr, "steps": n}
 
 
+def training_reward_env(loaded, eval_cfg, num_envs: int):
+    """The evaluation env of `loaded` that pays its training reward: the checkpoint's robot configuration
+    (reward weights as trained) and regularisation weight (`env_cfg_at_training_weight`)."""
+    from envs.parkour_env import ParkourEnv
+    from robots.configclass import from_dict
+    from robots.robot_cfg import RobotCfg
+
+    robot = from_dict(RobotCfg, loaded.cfg["robot"], f"{loaded.path}: config.robot")
+    return ParkourEnv(env_cfg_at_training_weight(loaded, eval_cfg), robot, num_envs=num_envs, device="cpu",
+                      seed=eval_cfg.seed)
+
+
 def env_cfg_at_training_weight(loaded, eval_cfg):
     """The evaluation env of `loaded` with its reward at the checkpoint's regularisation weight (pinned)."""
     from vbcom.evaluation.runner import eval_env_cfg
@@ -91,17 +104,13 @@ def env_cfg_at_training_weight(loaded, eval_cfg):
 def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: bool = False) -> dict:
     """Return-estimator accuracy of `loaded` acting alone as `role` (vision, blind or noisy) on the protocol's
     terrains x repeats at its terrain level: {terrain: stats, "all": stats, plus the settings used}."""
-    import robots
     from tqdm import tqdm
 
-    from envs.parkour_env import ParkourEnv
     from vbcom.evaluation.methods import MethodSpec, build_method
     from vbcom.evaluation.runner import batch_size, reseed, terrain_batches
     from vbcom.vbcom_policy import cfg_get, checkpoint_period
 
-    env_cfg = env_cfg_at_training_weight(loaded, eval_cfg)
-    env = ParkourEnv(env_cfg, robots.load(loaded.robot), num_envs=batch_size(eval_cfg), device="cpu",
-                     seed=eval_cfg.seed)
+    env = training_reward_env(loaded, eval_cfg, batch_size(eval_cfg))
     method = build_method(MethodSpec(role), {role: loaded}, env.num_envs)
     gamma = float(cfg_get(loaded.cfg, "train.algorithm.gamma"))
     lam = float(cfg_get(loaded.cfg, "train.estimators.lam"))
