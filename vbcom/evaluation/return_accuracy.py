@@ -179,8 +179,9 @@ def write_report(results: list[dict], out) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     level = results[0]["terrain_level"] if results else None
     md = (f"# Return-estimator accuracy (TL {level}, clean perception, each policy alone)\n\n"
-          "Estimate: the policy's own G^e; realised: the same lambda window of its discounted returns, the reward at "
-          "the checkpoint's regularisation weight (vbcom/evaluation/return_accuracy.py).\n\n" + table(results) + "\n")
+          "Estimate: the policy's own G^e; realised: the same lambda window of its discounted returns, the "
+          "checkpoint's own reward (its reward weights and regularisation weight; "
+          "vbcom/evaluation/return_accuracy.py).\n\n" + table(results) + "\n")
     paths = {"accuracy_json": out / "return_accuracy.json", "accuracy_md": out / "return_accuracy.md"}
     paths["accuracy_json"].write_text(json.dumps(results, indent=2))
     paths["accuracy_md"].write_text(md)
