@@ -140,9 +140,11 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
         mask.append(valid_steps(first_ep, cut, tail))
         kinds += terrain if isinstance(terrain, list) else [terrain] * env.num_envs
     length = max(x.shape[0] for x in est)
-    pad = lambda xs, value: torch.cat([torch.nn.functional.pad(x, (0, 0, 0, length - x.shape[0]), value=value)
-                                       for x in xs], dim=1)
-    est, tgt, mask = pad(est, 0.0), pad(tgt, 0.0), pad([m.float() for m in mask], 0.0).bool()
+
+    def side_by_side(xs):  # batches of different lengths: pad with masked-out steps, robots side by side
+        return torch.cat([torch.nn.functional.pad(x, (0, 0, 0, length - x.shape[0])) for x in xs], dim=1)
+
+    est, tgt, mask = side_by_side(est), side_by_side(tgt), side_by_side([m.float() for m in mask]).bool()
     result = {"role": role, "checkpoint": str(loaded.path), "regularisation_scale": loaded.regularisation_scale,
               "terrain_level": eval_cfg.terrain_level, "gamma": gamma, "lambda": lam, "period": horizon,
               "tail_steps": tail}
