@@ -156,3 +156,19 @@ def test_play_return_accuracy_writes_the_report(checkpoints, tmp_path):  # noqa:
     assert (out / "figures" / "return_accuracy.png").is_file()
     with pytest.raises(ValueError, match="--return-accuracy and --calibrate-guard are separate runs"):
         play.main(_args(checkpoints, out, "--return-accuracy", "--calibrate-guard"))
+
+
+def test_measure_pools_batches_of_different_lengths(checkpoints):  # noqa: F811
+    """batch: setting runs one batch per terrain x repeat; the batches are padded with masked-out steps."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.protocol import EvalCfg
+
+    blind = load_policy(checkpoints["blind"])
+    cfg = EvalCfg(methods=["blind"], terrains=["hurdle", "obstacle"], repeats=2, episodes=2, max_episode_s=0.4,
+                  physics_threads=1, batch="setting")
+    res = ra.measure(blind, "blind", cfg, tail_discount=0.9)
+    # 8 robots of 20-step episodes: a robot that times out keeps 20 - tail steps, one that fails at step k
+    # keeps k + 1; the padding of the shorter batches adds none
+    assert 8 <= res["all"]["steps"] <= 8 * max(20 - ra.tail_steps(0.99, 0.9), 20)
+    assert res["all"]["steps"] == res["hurdle"]["steps"] + res["obstacle"]["steps"]
+    assert all(math.isfinite(res[k][s]) for k in ("hurdle", "obstacle", "all") for s in ("estimate", "realised"))
