@@ -169,6 +169,6 @@ def test_measure_pools_batches_of_different_lengths(checkpoints):  # noqa: F811
     res = ra.measure(blind, "blind", cfg, tail_discount=0.9)
     # 8 robots of 20-step episodes: a robot that times out keeps 20 - tail steps, one that fails at step k
     # keeps k + 1; the padding of the shorter batches adds none
-    assert 8 <= res["all"]["steps"] <= 8 * max(20 - ra.tail_steps(0.99, 0.9), 20)
+    assert 8 <= res["all"]["steps"] <= 8 * 20
     assert res["all"]["steps"] == res["hurdle"]["steps"] + res["obstacle"]["steps"]
     assert all(math.isfinite(res[k][s]) for k in ("hurdle", "obstacle", "all") for s in ("estimate", "realised"))
