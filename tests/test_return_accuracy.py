@@ -55,11 +55,19 @@ def test_accuracy_stats_of_a_linear_estimator():
     assert math.isnan(ra.accuracy_stats(e, g, torch.zeros_like(mask))["bias"])
 
 
-def _naive_targets(rewards, dones, gamma, horizon, lam):
-    """The definition, term by term: G_n to the episode's end; the lambda-weighted mean of G_t..G_{t+T}
-    within the episode and the rollout."""
+def _naive_targets(rewards, dones, gamma, horizon, lam, target):
+    """The definitions, term by term. td_lambda: G_n to the episode's end, then the lambda-weighted mean of
+    G_t..G_{t+T} within the episode and the rollout; mc: sum_{k<=T} gamma^k r_{t+k} within the episode."""
     length, n = rewards.shape
     out = torch.zeros(length, n, dtype=torch.float64)
+    if target == "mc":
+        for j in range(n):
+            for t in range(length):
+                for k in range(min(horizon + 1, length - t)):
+                    out[t, j] += gamma ** k * float(rewards[t + k, j])
+                    if dones[t + k, j]:
+                        break
+        return out
     for j in range(n):
         g = [0.0] * length
         for t in range(length):
@@ -83,19 +91,25 @@ def _naive_targets(rewards, dones, gamma, horizon, lam):
     return out
 
 
-def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # noqa: F811
+@pytest.mark.parametrize("target", ["td_lambda", "mc"])
+def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints, tmp_path, target):  # noqa: F811
+    """The realised target follows the checkpoint's own estimator target (the paper's or the MC ablation's)."""
+    from test_play import _tiny_checkpoint
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.methods import MethodSpec, build_method
     from vbcom.evaluation.protocol import EvalCfg
     from vbcom.evaluation.runner import reseed, terrain_batches
 
-    blind = load_policy(checkpoints["blind"])
+    path = checkpoints["blind"] if target == "td_lambda" else _tiny_checkpoint(
+        "g1", "blind", tmp_path / "mc.pt", 1, extra=["train.estimators.return_target=mc"])
+    blind = load_policy(path)
     cfg = EvalCfg(methods=["blind"], terrains=["hurdle", "obstacle"], repeats=1, episodes=2, max_episode_s=0.4,
                   physics_threads=1)
     env_cfg = ra.env_cfg_at_training_weight(blind, cfg)
     rc = env_cfg.rewards.regularisation_curriculum
     assert rc.enabled and rc.pin_scale == pytest.approx(blind.regularisation_scale)  # the estimator's units
     res = ra.measure(blind, "blind", cfg, tail_discount=0.9)
+    assert res["return_target"] == target
     tail = ra.tail_steps(0.99, 0.9)
     # replay the same batch and compute the realised targets from the definition
     env = ra.training_reward_env(blind, cfg, 4)
@@ -115,7 +129,7 @@ def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # n
             if torch.stack(dones).any(dim=0).all():
                 break
     rewards, dones, ends, ests = torch.stack(rewards), torch.stack(dones), torch.stack(ends), torch.stack(ests)
-    target = _naive_targets(rewards, dones, 0.99, 50, 0.95)
+    realised = _naive_targets(rewards, dones, 0.99, 50, 0.95, target)
     # pooled over the kept steps of both robots of a terrain
     for kind in ("hurdle", "obstacle"):
         cols = [j for j, k in enumerate(terrain) if k == kind]
@@ -124,7 +138,7 @@ def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints):  # n
             end = int(dones[:, j].nonzero()[0])
             last = end - tail if ends[end, j] else end
             est_vals += ests[: last + 1, j].tolist()
-            tgt_vals += target[: last + 1, j].tolist()
+            tgt_vals += realised[: last + 1, j].tolist()
         assert res[kind]["steps"] == len(tgt_vals)
         assert res[kind]["realised"] == pytest.approx(sum(tgt_vals) / len(tgt_vals), rel=1e-5, abs=1e-6)
         assert res[kind]["estimate"] == pytest.approx(sum(est_vals) / len(est_vals), rel=1e-5, abs=1e-6)

@@ -1,13 +1,17 @@
 """How well a return estimator predicts the return its own policy then collects, on the evaluation courses.
 
 VB-Com acts on the comparison of two estimates, G_v > G_b; that says the vision policy would collect more
-only if both estimators are unbiased in one unit. The estimator learns the lambda-weighted window of GAE
-returns over [t, t + T] (`vbcom.return_targets`). Its realised counterpart here: the policy acts alone on
+only if both estimators are unbiased in one unit. The estimator learns the target its checkpoint names
+(`train.estimators.return_target`: the paper's lambda-weighted window of GAE returns over [t, t + T], or
+the Monte-Carlo ablation's discounted reward sum over that window; `vbcom.return_targets`). Its realised
+counterpart here: the policy acts alone on
 the protocol's terrains at the protocol's level (clean perception, deterministic actions), the reward is
 the checkpoint's own: its robot configuration's reward weights (a `--set robot.reward_weights.*` of its run
 included) and its regularisation weight, the units its estimator learnt (play.py's Table I instead scores
-every method with the robot YAML's weights at full regularisation, the paper's table), the discounted return-to-go G_n = sum_k gamma^k r_{n+k} runs to the episode's end, and the
-target is the same window of G_n (`lambda_return_targets`, T and lambda of the checkpoint).
+every method with the robot YAML's weights at full regularisation, the paper's table), the discounted
+return-to-go G_n = sum_k gamma^k r_{n+k} runs to the episode's end and stands for the GAE return, and the
+target is computed from it and the rewards by the same `compute_return_targets` as in training (T,
+lambda and gamma of the checkpoint).
 
 A failure ends the return (training does not bootstrap it either). A time-out or a completed course is
 bootstrapped in training, so there the realised sum is cut short: the steps less than `tail` steps before
@@ -26,7 +30,7 @@ import math
 
 import torch
 
-from vbcom.return_targets import lambda_return_targets
+from vbcom.return_targets import compute_return_targets
 
 
 def discounted_returns(rewards: torch.Tensor, dones: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -115,6 +119,7 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
     gamma = float(cfg_get(loaded.cfg, "train.algorithm.gamma"))
     lam = float(cfg_get(loaded.cfg, "train.estimators.lam"))
     horizon = checkpoint_period(loaded)
+    target_kind = str(cfg_get(loaded.cfg, "train.estimators.return_target"))
     tail = tail_steps(gamma, tail_discount)
     est, tgt, mask, kinds = [], [], [], []
     for terrain, seed in tqdm(terrain_batches(eval_cfg), desc=f"return accuracy ({role})", disable=not progress):
@@ -136,7 +141,10 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
                 break
         g, r, d, cut, first_ep = (torch.stack(rows[k]) for k in ("g", "r", "d", "cut", "first"))
         est.append(g)
-        tgt.append(lambda_return_targets(discounted_returns(r, d, gamma), d, horizon, lam))
+        # the first episode ends inside the rollout, so nothing past the rollout's end is ever kept
+        tgt.append(compute_return_targets(target_kind, returns=discounted_returns(r, d, gamma), rewards=r, dones=d,
+                                          last_values=torch.zeros_like(r[0]), horizon=horizon, lam=lam,
+                                          gamma=gamma))
         mask.append(valid_steps(first_ep, cut, tail))
         kinds += terrain if isinstance(terrain, list) else [terrain] * env.num_envs
     length = max(x.shape[0] for x in est)
@@ -146,7 +154,8 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
 
     est, tgt, mask = side_by_side(est), side_by_side(tgt), side_by_side([m.float() for m in mask]).bool()
     result = {"role": role, "checkpoint": str(loaded.path), "regularisation_scale": loaded.regularisation_scale,
-              "terrain_level": eval_cfg.terrain_level, "gamma": gamma, "lambda": lam, "period": horizon,
+              "terrain_level": eval_cfg.terrain_level, "return_target": target_kind, "gamma": gamma, "lambda": lam,
+              "period": horizon,
               "tail_steps": tail}
     for terrain in dict.fromkeys(kinds):
         cols = torch.tensor([k == terrain for k in kinds])
