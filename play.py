@@ -241,6 +241,15 @@ def _main(argv=None) -> dict:
         raise ValueError("--write stores the joint-speed guard: use it with --calibrate-guard")
     if args.return_accuracy and args.calibrate_guard:
         raise ValueError("--return-accuracy and --calibrate-guard are separate runs; give one of them")
+    measuring = "--calibrate-guard" if args.calibrate_guard else "--return-accuracy" if args.return_accuracy else None
+    if measuring:  # it measures and exits: the evaluation's own outputs would never be made
+        unused = [flag for flag, given in (("--export", args.export), ("--video", args.video),
+                                           ("--ablation", args.ablation not in (None, "none")),
+                                           ("--variant", args.variant), ("--late-obstacle", args.late_obstacle is not None))
+                  if given]
+        if unused:
+            raise ValueError(f"{measuring} measures and exits, so {', '.join(unused)} would be ignored; "
+                             "run the evaluation separately")
     shipped = _use_shipped(args)
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),

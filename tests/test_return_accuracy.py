@@ -170,6 +170,9 @@ def test_play_return_accuracy_writes_the_report(checkpoints, tmp_path):  # noqa:
     assert (out / "figures" / "return_accuracy.png").is_file()
     with pytest.raises(ValueError, match="--return-accuracy and --calibrate-guard are separate runs"):
         play.main(_args(checkpoints, out, "--return-accuracy", "--calibrate-guard"))
+    for mode in ("--return-accuracy", "--calibrate-guard"):  # nothing silently ignored
+        with pytest.raises(ValueError, match=f"{mode} measures and exits, so --video, --late-obstacle would be ignored"):
+            play.main(_args(checkpoints, out, mode, "--video", str(tmp_path / "v.gif"), "--late-obstacle", "5"))
 
 
 def test_measure_pools_batches_of_different_lengths(checkpoints):  # noqa: F811
