@@ -175,17 +175,18 @@ def test_play_return_accuracy_writes_the_report(checkpoints, tmp_path):  # noqa:
             play.main(_args(checkpoints, out, mode, "--video", str(tmp_path / "v.gif"), "--late-obstacle", "5"))
 
 
-def test_measure_pools_batches_of_different_lengths(checkpoints):  # noqa: F811
-    """batch: setting runs one batch per terrain x repeat; the batches are padded with masked-out steps."""
+def test_measure_pools_batches_by_terrain(checkpoints):  # noqa: F811
+    """batch: setting runs one batch per terrain x repeat (padded side by side): each terrain's figures are
+    those of a run on that terrain alone, which reseeds the same batches."""
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.protocol import EvalCfg
 
     blind = load_policy(checkpoints["blind"])
-    cfg = EvalCfg(methods=["blind"], terrains=["hurdle", "obstacle"], repeats=2, episodes=2, max_episode_s=0.4,
-                  physics_threads=1, batch="setting")
-    res = ra.measure(blind, "blind", cfg, tail_discount=0.9)
-    # 8 robots of 20-step episodes: a robot that times out keeps 20 - tail steps, one that fails at step k
-    # keeps k + 1; the padding of the shorter batches adds none
-    assert 8 <= res["all"]["steps"] <= 8 * 20
-    assert res["all"]["steps"] == res["hurdle"]["steps"] + res["obstacle"]["steps"]
-    assert all(math.isfinite(res[k][s]) for k in ("hurdle", "obstacle", "all") for s in ("estimate", "realised"))
+    common = dict(methods=["blind"], repeats=2, episodes=2, max_episode_s=0.4, physics_threads=1, batch="setting")
+    both = ra.measure(blind, "blind", EvalCfg(terrains=["hurdle", "obstacle"], **common), tail_discount=0.9)
+    for terrain in ("hurdle", "obstacle"):
+        alone = ra.measure(blind, "blind", EvalCfg(terrains=[terrain], **common), tail_discount=0.9)
+        assert both[terrain]["steps"] == alone[terrain]["steps"] > 0
+        for stat in ("estimate", "realised", "bias"):
+            assert both[terrain][stat] == pytest.approx(alone[terrain][stat], rel=1e-6, abs=1e-9)
+    assert both["all"]["steps"] == both["hurdle"]["steps"] + both["obstacle"]["steps"]
