@@ -260,7 +260,9 @@ def plot_training_curves(log_dirs: dict[str, Path], path: Path,
 
 def plot_return_accuracy(results: list[dict], path: Path) -> Path:
     """Bars per terrain: each policy's mean estimated return beside the mean return it realised."""
-    terrains = [k for k, v in results[0].items() if isinstance(v, dict)] if results else []
+    from vbcom.evaluation.return_accuracy import stat_groups
+
+    terrains = stat_groups(results[0]) if results else []
     fig, ax = plt.subplots(figsize=(2.2 * max(1, len(terrains)) + 2.0, 3.8))
     x = np.arange(len(terrains))
     bars = [(p, res, kind) for p, res in enumerate(results) for kind in ("estimate", "realised")]

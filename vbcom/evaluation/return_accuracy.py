@@ -167,12 +167,17 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
 STAT_COLUMNS = ("estimate", "realised", "bias", "slope", "correlation", "steps")
 
 
+def stat_groups(result: dict) -> list[str]:
+    """The terrains of a `measure` result, then "all": the keys that hold statistics."""
+    return [k for k, v in result.items() if isinstance(v, dict)]
+
+
 def table(results: list[dict]) -> str:
     """Markdown: one row per (policy, terrain, pooled) with the accuracy statistics."""
     lines = ["| Policy | Terrain | " + " | ".join(c.capitalize() for c in STAT_COLUMNS) + " |",
              "|---|---|" + "---|" * len(STAT_COLUMNS)]
     for res in results:
-        for key in [k for k, v in res.items() if isinstance(v, dict)]:
+        for key in stat_groups(res):
             s = res[key]
             cells = [f"{s[c]:.3f}" if c != "steps" else str(s[c]) for c in STAT_COLUMNS]
             lines.append(f"| {res['role']} (x{res['regularisation_scale']:.3g}) | {key} | " + " | ".join(cells) + " |")
