@@ -2,7 +2,7 @@
 
   python bench/train_throughput.py [--robot g1] [--policy vision] [--terrain parkour] [--num-envs 1024]
       [--steps 24] [--threads 2] [--iterations 3] [--warmup 1]
-      [--configs default 1t 2t before before-f32-1t before-bf16-1t] [--set train.estimators.num_learning_epochs=2 ...]
+      [--configs default 1t 2t f32-1t bf16-1t before before-f32-1t before-bf16-1t] [--set train.estimators.num_learning_epochs=2 ...]
 
 One env and one runner per configuration (CONFIGS: today's defaults, the defaults before issue 10 --
 whole terrain colliding in every simulation, bf16, update on every core -- and its explicit 1-thread
@@ -41,6 +41,8 @@ CONFIGS = {
     "default": [],  # today's defaults: per-course terrain collision, precision auto, update threads auto
     "1t": ["train.update_threads=1"],  # today's defaults with a fixed update thread count
     "2t": ["train.update_threads=2"],
+    "f32-1t": ["train.precision=float32", "train.update_threads=1"],  # today's terrain, explicit precision:
+    "bf16-1t": ["train.precision=bf16", "train.update_threads=1"],  # what auto should choose between
     "before": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=0"],  # defaults before issue 10
     "before-f32-1t": ["env.terrain.collision=global", "train.precision=float32", "train.update_threads=1"],
     "before-bf16-1t": ["env.terrain.collision=global", "train.precision=bf16", "train.update_threads=1"],
