@@ -117,12 +117,18 @@ def _use_shipped(args) -> dict:
 
 
 def _load_checkpoints(args) -> dict:
-    from vbcom.checkpoint import load_policy
+    import robots
+    from vbcom.checkpoint import load_policy, robot_drift
 
     shared = {role: load_policy(getattr(args, role)) for role in ("vision", "blind", "noisy") if getattr(args, role)}
     robots_found = {role: lp.robot for role, lp in shared.items()}
     if len(set(robots_found.values())) > 1:
         raise ValueError(f"checkpoints of different robots: {robots_found}; expected one robot for all")
+    for role, lp in shared.items():
+        drift = robot_drift(lp)
+        if drift:
+            print(f"note: the {role} checkpoint's robot differs from today's {robots.ROBOTS[lp.robot]} "
+                  f"in {', '.join(drift)}; the evaluation uses today's file", flush=True)
     if "vision" in shared and "blind" in shared:
         from vbcom.vbcom_policy import reward_scale_mismatch
 

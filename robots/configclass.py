@@ -181,6 +181,20 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def differing_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested mappings (present in only one counts), sorted."""
+    out = []
+    for key in sorted(set(a) | set(b), key=str):
+        name = f"{prefix}{key}"
+        if key not in a or key not in b:
+            out.append(name)
+        elif isinstance(a[key], dict) and isinstance(b[key], dict):
+            out.extend(differing_keys(a[key], b[key], f"{name}."))
+        elif a[key] != b[key]:
+            out.append(name)
+    return out
+
+
 _EXPONENT_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
 

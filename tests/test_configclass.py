@@ -1,4 +1,5 @@
 """The strict config loader: wrong keys and wrong types fail with the key, class and file named."""
+import copy
 from dataclasses import dataclass, field
 
 import pytest
@@ -47,3 +48,13 @@ def test_overrides_must_name_existing_keys():
     with pytest.raises(ConfigError, match="a.c"):
         apply_override(data, ["a", "c"], 3)
     assert deep_merge({"a": {"b": 1, "c": 2}}, {"a": {"b": 5}}) == {"a": {"b": 5, "c": 2}}
+
+
+def test_differing_keys_names_changed_added_and_removed_leaves_in_dotted_form():
+    from robots.configclass import differing_keys
+
+    a = {"gain": 1.0, "inner": {"x": 1, "y": [1, 2], "deep": {"z": 0}}, "only_a": 3}
+    b = {"gain": 1.0, "inner": {"x": 2, "y": [1, 2], "deep": {"z": 0, "w": 1}}, "only_b": 4}
+    assert differing_keys(a, b) == ["inner.deep.w", "inner.x", "only_a", "only_b"]
+    assert differing_keys(a, copy.deepcopy(a)) == []
+    assert differing_keys({"k": {"v": 1}}, {"k": 1}) == ["k"]  # a section against a value

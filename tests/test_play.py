@@ -492,3 +492,15 @@ def test_a_pair_on_different_reward_scales_is_noted_once_in_the_header(tmp_path,
     assert printed.count("note: the return estimators are on different reward scales") == 1
     assert "x0.3, the blind one x0.2" in printed
     assert not [w for w in caught if "reward scales" in str(w.message)]  # said once, not per batch
+
+
+def test_a_checkpoint_trained_on_another_robot_setting_is_noted_by_name(tmp_path, capsys):
+    # vision trained with a doubled action scale (dynamics) and a feet_edge weight (reward only): the
+    # evaluation builds today's robot, so the header names the dynamics key and leaves reward weights out
+    ck = {"vision": _tiny_checkpoint("g1", "vision", tmp_path / "vision.pt", 0,
+                                     extra=["robot.action_scale=0.5", "robot.reward_weights.feet_edge=-1.0"]),
+          "blind": _tiny_checkpoint("g1", "blind", tmp_path / "blind.pt", 1)}
+    play.main(_args(ck, tmp_path / "out", "--methods", "vbcom"))
+    notes = [line for line in capsys.readouterr().out.splitlines() if "robot differs" in line]
+    assert notes == ["note: the vision checkpoint's robot differs from today's cfg/robot/g1.yaml in action_scale; "
+                     "the evaluation uses today's file"]

@@ -96,3 +96,11 @@ def test_vbcom_policy_runs_fifty_env_steps(shipped):
             policy.reset(dones.nonzero().flatten())
     assert len(chosen) == 50
     env.close()
+
+
+def test_shipped_checkpoints_were_trained_on_todays_robot(shipped):
+    # play.py evaluates them on cfg/robot/g1.yaml: their robot may differ from it only in reward weights
+    from vbcom.checkpoint import robot_drift
+
+    for role, path in shipped.items():
+        assert robot_drift(load_policy(path)) == [], role

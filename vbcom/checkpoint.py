@@ -202,6 +202,19 @@ class LoadedPolicy:
         return self.actor(obs["proprio"], obs["proprio_history"], heightmap_or_empty(obs))
 
 
+def robot_drift(loaded: LoadedPolicy) -> list[str]:
+    """Robot settings (dotted keys of config.robot, reward weights left out) in which the checkpoint's robot
+    differs from today's cfg/robot/<name>.yaml. The evaluation env is built from today's file, so its
+    Rewards column pays every method the paper's weights; a policy trained before a change of the robot's
+    dynamics, joints or gains would be evaluated on a robot it never met, and this names what changed."""
+    import robots
+    from robots.configclass import differing_keys, to_dict
+
+    trained = {k: v for k, v in (loaded.cfg.get("robot") or {}).items() if k != "reward_weights"}
+    today = {k: v for k, v in to_dict(robots.load(loaded.robot)).items() if k != "reward_weights"}
+    return differing_keys(trained, today)
+
+
 def _prefixed(state: dict, prefix: str) -> dict:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
 
