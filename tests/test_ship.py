@@ -18,6 +18,7 @@ import ship  # noqa: E402
 import train  # noqa: E402
 from test_play import SMALL  # noqa: E402
 from test_training import TINY  # noqa: E402
+from test_source_weights import git_blob  # noqa: E402
 from vbcom.checkpoint import OPTIMIZER_KEYS, load_checkpoint, load_policy  # noqa: E402
 from vbcom.model_card import iteration_samples  # noqa: E402
 from vbcom.shipping import store_guard, write_slim  # noqa: E402
@@ -117,7 +118,8 @@ def test_card_of_a_run_started_from_other_weights_names_its_source(runs, tmp_pat
                "--history", f"{role}=action std reset to 0.3", "--history", f"{role}=at iteration 1."])
     card = load_checkpoint(out / f"{role}.pt")["meta"]["card"]
     fold = {"folded_flat_heightmap": pytest.approx(-0.728)} if role == "blind" else {}  # g1's base height
-    assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS, **fold}
+    assert card["init_from"] == {"path": str(runs["vision"]), "policy_type": "vision", "iterations": ITERS,
+                                 "blob": git_blob(runs["vision"]), **fold}
     readme = (out.parent / "README.md").read_text()
     row = f"| initialised from | the weights of `{runs['vision']}` (vision policy, {ITERS} iterations; train.py --init-from"
     assert row + ("; its terrain latent of flat ground (every heightmap cell -0.728 m) folded into the first "

@@ -14,6 +14,7 @@ sys.path.insert(0, str(REPO))  # train.py lives at the repository root
 import train  # noqa: E402
 from robots.configclass import ConfigError  # noqa: E402
 from test_training import TINY  # noqa: E402
+from test_source_weights import git_blob  # noqa: E402
 from vbcom.checkpoint import load_policy  # noqa: E402
 
 
@@ -133,7 +134,8 @@ def test_init_from_starts_a_new_run_from_another_policy_types_weights(tmp_path, 
     assert noisy == noisy_dir / "model_1.pt"  # a new count: 0 + 1, not 1 + 1
     ckpt = load_checkpoint(noisy)
     assert ckpt["meta"]["policy_type"] == "noisy"
-    assert ckpt["meta"]["init_from"] == {"path": str(vision), "policy_type": "vision", "iterations": 1}
+    assert ckpt["meta"]["init_from"] == {"path": str(vision), "policy_type": "vision", "iterations": 1,
+                                         "blob": git_blob(vision)}
     # one PPO update moved the weights from the source's, but only a little: started from them, not at random
     for key, before in src["actor_state_dict"].items():
         after = ckpt["actor_state_dict"][key]
@@ -193,4 +195,5 @@ def test_init_from_a_blind_run_starts_a_vision_run(tmp_path, capsys):
     assert f"initialised from {blind} (blind policy, 1 iterations)" in capsys.readouterr().out
     ckpt = load_checkpoint(vision)
     assert ckpt["meta"]["policy_type"] == "vision" and ckpt["meta"]["obs_dims"]["heightmap"] > 0
-    assert ckpt["meta"]["init_from"] == {"path": str(blind), "policy_type": "blind", "iterations": 1}
+    assert ckpt["meta"]["init_from"] == {"path": str(blind), "policy_type": "blind", "iterations": 1,
+                                         "blob": git_blob(blind)}

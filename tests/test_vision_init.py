@@ -6,6 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from test_source_weights import git_blob
 from vbcom.checkpoint import check_init_source, load_checkpoint
 from vbcom.networks import ActorCore, ObsDims, VBComActor
 from vbcom.vision_init import unfold_into_vision
@@ -70,7 +71,7 @@ def test_runner_init_from_a_blind_run_unfolds_and_records_it(tmp_path):
     ckpt_path = blind.last_checkpoint()
     vision = make_runner(log_dir=tmp_path / "v", seed=1)
     src = vision.init_from(ckpt_path)
-    assert src == {"path": str(ckpt_path), "policy_type": "blind", "iterations": 1}
+    assert src == {"path": str(ckpt_path), "policy_type": "blind", "iterations": 1, "blob": git_blob(ckpt_path)}
     assert vision.current_learning_iteration == 0
     source = load_checkpoint(ckpt_path)
     assert_critic_and_return_estimator_copied(vision, source)  # the same observations: copied as they are

@@ -22,6 +22,7 @@ from vbcom.blind_init import fold_note
 from vbcom.card_lineage import merge_curves, merge_resumed, pack_curve, unpack_curve
 from vbcom.precision import cpu_model
 from vbcom.shipping import ROLES, shipped_checkpoints
+from vbcom.source_weights import fetch_name, locate_source
 
 FINAL_WINDOW = 50  # iterations: the "final" value of a curve is its mean over the last ones logged
 TAGS = {"reward": "Train/mean_reward", "episode_length": "Train/mean_episode_length",
@@ -279,9 +280,26 @@ def card_section(role: str, meta: dict, folder: Path, root: Path, reward_scale: 
     lines += ["| | |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     lines += ["", f"![{role} learning curve]({rel}/{role}_curve.png)", "",
               "Resume (fresh optimisers; the full training state stays in runs/, out of git):", "",
-              "```", card["resume"], "```", "",
-              reproduce_heading(card), "", "```", card["reproduce"], "```", ""]
+              "```", card["resume"], "```", "", reproduce_heading(card), ""] + reproduce_block(card, root)
     return "\n".join(lines)
+
+
+def reproduce_block(card: dict, root: Path) -> list[str]:
+    """The reproduce command in a code block. Where the --init-from file now holds other weights (a later
+    ship.py replaced it), the block first takes the source weights from the commit that holds them
+    (vbcom.source_weights) and the command starts from that copy."""
+    src = card.get("init_from")
+    where = locate_source(src, root) if src else None
+    if where is None:
+        return ["```", card["reproduce"], "```", ""]
+    if where["commit"] is None:
+        return [f"`{src['path']}` no longer holds the source weights ({where['reason']}); the command names "
+                "the file as it was:", "", "```", card["reproduce"], "```", ""]
+    words = shlex.split(card["reproduce"])
+    words[words.index("--init-from") + 1] = fetch_name(src)
+    return [f"`{src['path']}` now holds later weights; the source's are in commit {where['commit'][:12]}:", "",
+            "```", f"git show {where['commit'][:12]}:{where['path']} > {fetch_name(src)}", shlex.join(words),
+            "```", ""]
 
 
 def reproduce_heading(card: dict) -> str:

@@ -33,6 +33,7 @@ from vbcom.config import PolicyCfg, TrainCfg
 from vbcom.distributed import init_distributed
 from vbcom.networks import ObsDims
 from vbcom.precision import resolve_precision
+from vbcom.source_weights import blob_id
 from vbcom.vision_init import unfold_into_vision
 
 
@@ -244,8 +245,9 @@ class VBComRunner(OnPolicyRunner):
         observations (vbcom.checkpoint.SAME_OBSERVATIONS: the Noisy Perceptive baseline from the vision
         policy), a perceptive policy for a blind run (vbcom.blind_init: the flat-ground terrain latent
         folded into the actor's first layer), or a blind policy for a vision run (vbcom.vision_init: zero
-        columns for the terrain latent, so it starts acting as the blind policy). Its path, type and iterations go to every checkpoint's
-        meta["init_from"] (the model card shows them)."""
+        columns for the terrain latent, so it starts acting as the blind policy). Its path, type, iterations
+        and git blob id go to every checkpoint's meta["init_from"] (the model card shows them and, once a
+        later ship replaces that file, finds its weights in git: vbcom.source_weights)."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_init_source(ckpt, self.meta["robot"], self.meta["policy_type"], path)
         source_type = ckpt["meta"]["policy_type"]
@@ -265,6 +267,7 @@ class VBComRunner(OnPolicyRunner):
         self._restore_env_curriculum(ckpt)  # the command range the weights were trained to
         source = ckpt["meta"].get("init_from")  # a chain: the first run's weights
         self.meta["init_from"] = {"path": str(path), "policy_type": source_type, "iterations": int(ckpt["iter"]),
+                                  "blob": blob_id(path),  # finds the weights in git once the file is replaced
                                   **({"from": source} if source else {}),
                                   **({FOLD_KEY: flat_heightmap_value(ckpt["config"])} if folded else {})}
         return self.meta["init_from"]
