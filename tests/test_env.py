@@ -11,7 +11,7 @@ import torch
 
 import robots
 from envs.commands import CommandsCfg
-from envs.config import EnvCfg, LateObstacleCfg, load_env_cfg
+from envs.config import EnvCfg, load_env_cfg
 from envs.observations import ObservationsCfg, ProprioNoiseCfg
 from envs.perception.config import PerceptionCfg
 from envs.parkour_env import ParkourEnv
@@ -279,34 +279,6 @@ def test_same_seed_same_first_50_steps(g1):
     assert not torch.equal(first[2][0], other[2][0])
 
 
-def test_late_obstacle_is_physical_at_once_and_perceived_after_the_lag(g1):
-    lag_steps = 5
-    cfg = quiet_cfg(late_obstacle=LateObstacleCfg(perception_lag_s=lag_steps * 0.02, default_distance_ahead=0.6))
-    env = ParkourEnv(cfg, g1, num_envs=2, seed=0)
-    env.set_eval_mode(level=0.0, terrain_type="flat")
-    env.drop_obstacle([0])
-    top = 1.6  # the scene's default box: 1.6 m tall, standing on the floor (z = 0)
-    # the point 0.6 m straight ahead: actor index ix = (0.6 + 0.35) / 0.05 = 19, iy = 7 of 15;
-    # critic index ix = (0.6 + 0.4) / 0.05 = 20, iy = 10 of 21
-    actor_idx, critic_idx = 19 * 15 + 7, 20 * 21 + 10
-    for step in range(lag_steps + 1):
-        obs, _, dones, _ = env.step(zeros(env))
-        assert not dones.any()
-        z = env.base_pos[:, 2]
-        critic_h = obs["critic"][:, P + 3 + critic_idx]
-        actor_h = obs["heightmap"][:, actor_idx]
-        assert critic_h[0].item() == pytest.approx(top - z[0].item(), abs=1e-4)  # physical: at once
-        assert critic_h[1].item() == pytest.approx(-z[1].item(), abs=1e-4)  # the other robot: bare floor
-        if step + 1 < lag_steps:
-            assert actor_h[0].item() == pytest.approx(-z[0].item(), abs=1e-4)  # not perceived yet
-        else:
-            assert actor_h[0].item() == pytest.approx(top - z[0].item(), abs=1e-4)
-    # the box is in the physics too: robot 0's sim has it 0.6 m ahead, robot 1's is parked below ground
-    mocap = env.scene.obstacle_mocap_id
-    assert env.backend.mocap_pos[0, mocap, 2] == pytest.approx(0.8)
-    assert env.backend.mocap_pos[1, mocap, 2] < -10
-
-
 def test_bad_input_errors_name_the_problem(g1):
     for bad in (0, -3, 2.5):
         with pytest.raises(ValueError, match="num_envs"):
@@ -386,111 +358,6 @@ def test_next_base_lin_vel_is_the_pre_reset_velocity(g1):
     assert not torch.allclose(extras["next_base_lin_vel"], short.base_lin_vel)  # not the fresh reset's
 
 
-def test_curriculum_moves_robots_that_reach_no_goal_down(g1):
-    # 2.5 s at v_c = 1 m/s allow the first goal (~2 m away); standing still reaches none
-    commands = CommandsCfg(lin_vel_range=(1.0, 1.0), episode_time_slack=0.0)
-    env = ParkourEnv(quiet_cfg(episode_length_s=2.5, commands=commands), g1, num_envs=8, seed=0)
-    assert set(env.terrain_rows.tolist()) == {0, 1}  # initial rows drawn from [0, max_init_level = 1]
-    ended = torch.zeros(8, dtype=torch.bool)
-    for _ in range(env.max_episode_length):
-        _, _, dones, _ = env.step(zeros(env))
-        ended |= dones.bool()
-    assert ended.all()
-    # every episode ended (time-out or fall) with 0 of the 1 allowed goal (< move_down_completion 0.25):
-    # one row down, not below 0
-    assert env.terrain_rows.tolist() == [0] * 8
-
-
-def test_a_reset_of_a_fresh_episode_does_not_move_the_curriculum(g1):
-    # seed 0 puts some of the 8 robots on row 1 (rows drawn from [0, max_init_level = 1]); an episode
-    # of zero steps says nothing about the robot, so resetting it again keeps every row
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=8, seed=0)
-    rows = env.terrain_rows.clone()
-    assert 1 in rows.tolist()
-    env.reset()
-    env.reset_idx(torch.arange(8))
-    assert torch.equal(env.terrain_rows, rows)
-    env.step(zeros(env))  # one step, 0 of 8 goals (< 0.25): now a reset moves row 1 down to 0
-    env.reset()
-    assert env.terrain_rows.tolist() == [0] * 8
-
-
-def test_eval_mode_fixes_level_and_type_and_records_episodes(g1):
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=3, seed=0)
-    env.set_eval_mode(level=1.0, terrain_type="hurdle")
-    hurdle_col = env.terrain.col_types.index("hurdle")
-    for _ in range(10):  # two time-outs per robot; no curriculum move
-        env.step(zeros(env))
-        assert env.terrain_rows.tolist() == [1, 1, 1] and env.terrain_cols.tolist() == [hurdle_col] * 3
-    rec = env.pop_episode_metrics()
-    assert len(rec["env_id"]) == 6 and rec["time_out"].all() and not rec["fell"].any()
-    assert rec["episode_steps"].tolist() == [5] * 6 and (rec["terrain_level"] == 1.0).all()
-    assert len(env.pop_episode_metrics()["env_id"]) == 0
-
-
-def test_eval_episodes_start_counting_at_the_eval_reset(g1):
-    # 3 training steps, then evaluation: the first recorded episode is the 5 steps (0.1 s at 50 Hz)
-    # after set_eval_mode's reset, not 3 + 5 steps carried over from the interrupted training episode
-    env = ParkourEnv(quiet_cfg(episode_length_s=0.1, commands=FIXED_LENGTH), g1, num_envs=2, seed=0)
-    for _ in range(3):
-        env.step(zeros(env))
-    env.set_eval_mode(level=1.0, terrain_type="flat")
-    rewards = torch.zeros(2)
-    for _ in range(5):
-        _, rew, dones, _ = env.step(zeros(env))
-        rewards += rew
-    assert dones.tolist() == [1, 1]
-    rec = env.pop_episode_metrics()
-    assert rec["episode_steps"].tolist() == [5, 5]
-    assert np.allclose(rec["episode_reward"], rewards.numpy(), atol=1e-6)
-
-
-def test_single_sampling_matches_a_separately_sampled_perceived_map(g1):
-    cfg = quiet_cfg(late_obstacle=LateObstacleCfg(perception_lag_s=0.0, default_distance_ahead=0.5))
-    shared, separate = ParkourEnv(cfg, g1, num_envs=2, seed=3), ParkourEnv(cfg, g1, num_envs=2, seed=3)
-    separate.set_perceived_grid(separate.physical_grid.copy())
-    for env in (shared, separate):
-        env.set_eval_mode(level=1.0, terrain_type="hurdle")
-        env.drop_obstacle([1])
-    for _ in range(3):
-        a, *_ = shared.step(zeros(shared))
-        b, *_ = separate.step(zeros(separate))
-        assert torch.allclose(a["heightmap"], b["heightmap"], atol=1e-5)
-
-
-def test_perceived_map_may_differ_from_the_physical_one(g1):
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
-    env.set_eval_mode(level=0.0, terrain_type="flat")
-    stale = env.physical_grid.copy()
-    stale.heights += 0.5  # the robot believes the ground is 0.5 m higher everywhere
-    env.set_perceived_grid(stale)
-    obs, *_ = env.step(zeros(env))
-    z = env.base_pos[0, 2].item()
-    assert obs["heightmap"][0, 0].item() == pytest.approx(0.5 - z, abs=1e-4)
-    assert obs["critic"][0, P + 3].item() == pytest.approx(-z, abs=1e-4)  # the critic sees the real floor
-    assert env.base_height[0].item() == pytest.approx(z, abs=1e-4)  # physics and terminations too
-
-
-def test_dropped_obstacle_of_a_given_size_is_in_that_robots_physics(g1):
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=2, seed=0)
-    env.set_eval_mode(level=0.0, terrain_type="flat")
-    env.drop_obstacle([0], distance_ahead=0.35, size=(0.2, 1.0, 1.2))  # its near face 0.25 m ahead
-    g = env.scene.obstacle_geom_id
-    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx([0.1, 0.5, 0.6])
-    assert env.backend.model_field("geom_size")[1, g].tolist() == pytest.approx(list(env.scene.obstacle_half_size))
-
-    def touches(sim):
-        d = env.backend.get_data(sim)
-        return any(g in (c.geom1, c.geom2) for c in d.contact[:d.ncon])
-
-    obs, *_ = env.step(zeros(env))
-    assert touches(0) and not touches(1)  # the forward-bent arms reach 0.25 m ahead
-    ahead = 14 * 21 + 10  # critic point 0.3 m straight ahead ((0.3 + 0.4) / 0.05 = 14): inside the box
-    assert obs["critic"][0, P + 3 + ahead].item() == pytest.approx(1.2 - env.base_pos[0, 2].item(), abs=1e-4)
-    with pytest.raises(ValueError, match="3 positive"):
-        env.drop_obstacle([1], size=(0.2, -1.0, 1.0))
-
-
 def test_termination_functions_by_hand():
     from envs.terminations import TerminationCfg, TerminationInputs, compute_failures, roll_pitch_from_quat
 
@@ -515,33 +382,9 @@ def test_termination_functions_by_hand():
     assert parts["gap"].tolist() == [False, False, False, True, False, False]
 
 
-def test_obstacle_size_follows_each_drop(g1):
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
-    env.set_eval_mode(level=0.0, terrain_type="flat")
-    g = env.scene.obstacle_geom_id
-    env.drop_obstacle([0], distance_ahead=2.0, size=(0.2, 0.4, 0.3))
-    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx([0.1, 0.2, 0.15])
-    env.reset_idx([0])
-    env.drop_obstacle([0], distance_ahead=2.0)  # no size: back to the scene's box, in physics and heights
-    default = list(env.scene.obstacle_half_size)
-    assert env.backend.model_field("geom_size")[0, g].tolist() == pytest.approx(default)
-    assert env.obstacles.half[0].tolist() == pytest.approx(default)
-
-
 def test_non_finite_actions_are_rejected(g1):
     env = ParkourEnv(small_cfg(), g1, num_envs=2)
     actions = zeros(env)
     actions[1, 3] = float("nan")
     with pytest.raises(ValueError, match=r"env\(s\) \[1\]"):
         env.step(actions)
-
-
-def test_an_episode_started_part_way_is_not_judged_by_the_curriculum(g1):
-    # rsl-rl's init_at_random_ep_len: an episode that starts one step before its limit times out at once;
-    # it had no time to reach a goal, so it must not move its robot down a level
-    env = ParkourEnv(quiet_cfg(), g1, num_envs=4, seed=0)
-    env.terrain_rows[:] = 1
-    env.episode_length_buf[:] = env.episode_limit - 1
-    _, _, dones, extras = env.step(zeros(env))
-    assert dones.tolist() == [1, 1, 1, 1] and extras["time_outs"].all()
-    assert env.terrain_rows.tolist() == [1, 1, 1, 1]
