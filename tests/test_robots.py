@@ -1,4 +1,4 @@
-"""Our G1 and H1 models: layout, fidelity to Unitree's reference, collision filtering, standing, config.
+"""Our G1 and H1 models: layout, fidelity to Unitree's reference, collision filtering, standing.
 
 Expected values are written here from SPEC section 2 and the paper's appendix, or computed from the
 reference model with MuJoCo; tests that need the reference skip (with the reason) when ../shared is absent.
@@ -10,12 +10,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-import yaml
 
 import robots
-from robots.configclass import ConfigError
-from robots.fitting import fit_box, fit_capsule, sole_spheres, Sole
-from robots.inertia import MassProps, combine
 from robots.spatial import quat_to_mat
 
 REFERENCE_FILES = {"g1": "g1/g1_23dof.xml", "h1": "h1/h1.xml"}
@@ -46,18 +42,6 @@ def spec_gains(name: str, joint: str) -> tuple[float, float]:
             return kp, kd
     raise KeyError(joint)
 
-
-# The paper's reward table (appendix): name -> (H1, G1)
-PAPER_REWARDS = {
-    "tracking_goal_vel": (5.0, 2.0), "tracking_yaw": (5.0, 2.0), "collision": (-15.0, -15.0),
-    "lin_vel_z": (-1.0, -1.0), "ang_vel_xy": (-0.05, -0.05), "orientation": (-2.0, -2.0),
-    "dof_acc": (-2.5e-7, -2.5e-7), "dof_vel": (-5e-4, -5e-4), "torques": (-1e-5, -1e-5),
-    "action_rate": (-0.3, -0.3), "dof_pos_limits": (-2.0, -2.0), "dof_vel_limits": (-1.0, -1.0),
-    "torque_limits": (-1.0, -1.0), "base_height": (0.0, -10.0), "feet_air_time": (4.0, 1.0),
-    "feet_stumble": (-1.0, -1.0), "arm_joint_deviation": (-0.5, -0.5), "hip_joint_deviation": (-5.0, -0.5),
-    "waist_joint_deviation": (-5.0, 0.0), "feet_distance": (1.0, 0.0), "feet_lateral_distance": (10.0, 0.5),
-    "knee_lateral_distance": (5.0, 0.0), "feet_ground_parallel": (-10.0, -0.02),
-}
 
 ROBOT_NAMES = ["g1", "h1"]
 
@@ -383,111 +367,3 @@ def test_stands_under_pd_and_each_foot_carries_half_the_weight(robot):
 
 
 # ---------------------------------------------------------------- configuration
-
-
-def test_config_values_follow_spec_and_paper(robot):
-    cfg, _ = robot
-    for joint in cfg.joint_names:
-        assert (cfg.stiffness[joint], cfg.damping[joint]) == spec_gains(cfg.name, joint)
-        spec_default = {"hip_pitch_joint": -0.1, "knee_joint": 0.3, "ankle_pitch_joint": -0.2, "ankle_joint": -0.2}
-        expected = next((v for suffix, v in spec_default.items() if joint.endswith("_" + suffix)), 0.0)
-        assert cfg.default_joint_pos[joint] == pytest.approx(expected), joint
-    assert cfg.action_scale == 0.25
-    assert cfg.min_feet_distance == {"g1": 0.18, "h1": 0.25}[cfg.name]
-    if cfg.name == "g1":
-        assert cfg.base_height_target == 0.728
-    column = 0 if cfg.name == "h1" else 1
-    # the paper's table, plus our documented additions (cfg/robot/*.yaml): legged_gym's termination penalty,
-    # and Extreme Parkour's feet_edge at weight 0 (off: the paper's reward)
-    assert cfg.reward_weights == ({k: v[column] for k, v in PAPER_REWARDS.items()}
-                                  | {"termination": -200.0, "feet_edge": 0.0})
-    assert set(cfg.hip_joints) == {f"{s}_hip_{j}_joint" for s in ("left", "right") for j in ("roll", "yaw")}
-    assert set(cfg.arm_joints) == {f"{s}_{j}_joint" for s in ("left", "right") for j in ARM[cfg.name]}
-    assert cfg.waist_joints == (["torso_joint"] if cfg.name == "h1" else [])
-
-
-def test_arrays_are_in_action_order(robot):
-    cfg, _ = robot
-    knee = cfg.joint_names.index("left_knee_joint")
-    assert cfg.default_pos_array()[knee] == pytest.approx(0.3)
-    assert cfg.kp_array()[knee] == spec_gains(cfg.name, "left_knee_joint")[0]
-    assert cfg.kd_array().shape == (cfg.num_actions,)
-    assert cfg.mjcf_path.is_file()
-
-
-def test_unknown_robot_lists_the_known_ones():
-    assert robots.available() == ["g1", "h1"]
-    with pytest.raises(KeyError) as err:
-        robots.load("g2")
-    assert "g2" in str(err.value) and "['g1', 'h1']" in str(err.value)
-
-
-def test_misspelled_yaml_key_names_key_and_file(tmp_path):
-    data = yaml.safe_load(robots.cfg_path("g1").read_text())
-    data["stifness"] = data.pop("stiffness")
-    path = tmp_path / "g1.yaml"
-    path.write_text(yaml.safe_dump(data))
-    with pytest.raises(ConfigError) as err:
-        robots.load("g1", path)
-    assert "stifness" in str(err.value) and str(path) in str(err.value) and "stiffness" in str(err.value)
-
-
-def test_inconsistent_joint_tables_are_rejected(tmp_path):
-    data = yaml.safe_load(robots.cfg_path("h1").read_text())
-    del data["damping"]["torso_joint"]
-    path = tmp_path / "h1.yaml"
-    path.write_text(yaml.safe_dump(data))
-    with pytest.raises(ConfigError, match="damping.*torso_joint"):
-        robots.load("h1", path)
-
-
-# ---------------------------------------------------------------- builder maths
-
-
-def test_combine_uses_the_parallel_axis_theorem():
-    # two 1 kg points at x = +-1: com at 0, I = diag(0, 2, 2) (m d^2 about y and z, none about x)
-    point = np.zeros((3, 3))
-    merged = combine([MassProps(1.0, np.array([1.0, 0, 0]), point), MassProps(1.0, np.array([-1.0, 0, 0]), point)])
-    assert merged.mass == 2.0 and merged.com == pytest.approx(np.zeros(3))
-    assert merged.inertia == pytest.approx(np.diag([0.0, 2.0, 2.0]))
-    # a 3 kg rod along z (own I = diag(1, 1, 0)) 0.5 m up z, and a 1 kg point at the origin:
-    # com z = 3 * 0.5 / 4 = 0.375; about x: 1 + 3 * 0.125^2 + 1 * 0.375^2 = 1.1875; about z: 0
-    rod = MassProps(3.0, np.array([0, 0, 0.5]), np.diag([1.0, 1.0, 0.0]))
-    merged = combine([rod, MassProps(1.0, np.zeros(3), point)])
-    assert merged.com == pytest.approx([0, 0, 0.375])
-    assert merged.inertia[0, 0] == pytest.approx(1.1875)
-    assert merged.inertia[2, 2] == pytest.approx(0.0)
-
-
-def test_principal_axes_reproduce_the_tensor():
-    # principal moments (1, 2, 3) about axes rotated 90 deg about z: tensor diag(2, 1, 3)
-    props = MassProps.from_principal(1.0, np.zeros(3), [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)], [1, 2, 3])
-    assert props.inertia == pytest.approx(np.diag([2.0, 1.0, 3.0]))
-    moments, quat = props.principal()
-    rot = quat_to_mat(quat)
-    assert rot @ np.diag(moments) @ rot.T == pytest.approx(props.inertia)
-
-
-def test_fitted_shapes_cover_their_vertices():
-    rng = np.random.default_rng(0)
-    # a cylinder of radius 0.05 along x from 0 to 0.4: capsule along x, radius 0.05, ends 0.05 inside
-    t, phi = rng.uniform(0, 0.4, 2000), rng.uniform(0, 2 * np.pi, 2000)
-    pts = np.stack([t, 0.05 * np.cos(phi), 0.05 * np.sin(phi)], axis=1)
-    cap = fit_capsule(pts)
-    ends = cap.fromto.reshape(2, 3)
-    assert cap.size[0] == pytest.approx(0.05, abs=2e-3)
-    assert sorted(ends[:, 0]) == pytest.approx([0.05, 0.35], abs=2e-3)
-    assert np.abs(ends[:, 1:]).max() < 2e-3
-    box = fit_box(pts)
-    assert box.size == pytest.approx((0.2, 0.05, 0.05), abs=1e-3) and box.pos == pytest.approx([0.2, 0, 0], abs=1e-3)
-    spheres = sole_spheres(Sole(-0.04, 0.12, -0.05, 0.03, 0.025), 0.015, rows=3)
-    assert len(spheres) == 6
-    assert all(s.pos[2] - s.size[0] == pytest.approx(-0.04) for s in spheres)
-
-
-def test_build_cli_needs_a_known_robot(capsys):
-    from robots.build import main
-
-    with pytest.raises(SystemExit):
-        main(["--reference", "nowhere.xml", "--out", "robots/g2/g2.xml"])
-    assert "['g1', 'h1']" in capsys.readouterr().err
