@@ -28,7 +28,6 @@ import pstats
 import statistics
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import mujoco
@@ -38,7 +37,7 @@ from mujoco import batch as mjbatch
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
 from vbcom.precision import cpu_model  # noqa: E402
-REFERENCE_H1 = REPO_ROOT.parent / "shared" / "reference" / "unitree" / "h1" / "scene.xml"
+from physics_alternatives import compare_backends, reference_h1_rate  # noqa: E402  (bench/, beside this file)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
@@ -261,85 +260,6 @@ def terrain_compare(robot: str, num_envs: int, threads: int, steps: int, repeats
             rates[name][0].append(num_envs * steps / (time.perf_counter() - t0))
             rates[name][1].append(run_env(env, steps))
     return {name: (statistics.median(p), statistics.median(e), envs[name].model.ngeom) for name, (p, e) in rates.items()}
-
-
-def reference_h1_rate(num_envs: int, threads: int, calls: int, nstep: int = 4) -> float | None:
-    """Physics steps/s of Unitree's own H1 scene (motors at zero torque), a machine sanity figure."""
-    if not REFERENCE_H1.is_file():
-        return None
-    model = mujoco.MjModel.from_xml_path(str(REFERENCE_H1))
-    b = mjbatch.Batch(model, num_envs, threads, persistent=True)
-    b.step(nstep=nstep)
-    t0 = time.perf_counter()
-    for _ in range(calls):
-        b.step(nstep=nstep)
-    return num_envs * nstep * calls / (time.perf_counter() - t0)
-
-
-def compare_backends(model: mujoco.MjModel, state: np.ndarray, threads: int, calls: int, nstep: int,
-                     repeats: int) -> dict[str, float]:
-    """Median env steps/s of three ways to step the same states (`state`: (N, nstate) integration
-    state rows, as Batch.state holds them): Batch, a ThreadPoolExecutor over per-sim mj_step, and
-    mujoco.rollout. Every repeat restarts each from `state`; the methods alternate within a repeat."""
-    from mujoco import rollout
-
-    n = state.shape[0]
-    integ = int(mujoco.mjtState.mjSTATE_INTEGRATION)
-    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-
-    b = mjbatch.Batch(model, n, threads, persistent=True)
-    b.bind("xpos")  # one output gathered per call, as the alternatives below gather it
-
-    def run_batch():
-        b.state[:] = state
-        b.forward(stage=_STAGE_VEL)
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            b.step(nstep=nstep, stage=_STAGE_VEL)
-        return time.perf_counter() - t0
-
-    datas = [mujoco.MjData(model) for _ in range(n)]
-    chunks = np.array_split(np.arange(n), threads)
-
-    def step_chunk(idx):
-        for i in idx:
-            for _ in range(nstep):
-                mujoco.mj_step(model, datas[i])
-
-    def load_datas():
-        for d, row in zip(datas, state):
-            mujoco.mj_setState(model, d, row, integ)
-            mujoco.mj_forward(model, d)
-
-    def run_pool(pool):
-        load_datas()
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            list(pool.map(step_chunk, chunks))
-            np.stack([d.qpos for d in datas]), np.stack([d.xpos for d in datas])  # gather, as the env needs
-        return time.perf_counter() - t0
-
-    thread_datas = [mujoco.MjData(model) for _ in range(threads)]
-
-    def run_rollout(ro):
-        load_datas()
-        x = np.zeros((n, mujoco.mj_stateSize(model, full)))
-        for i, d in enumerate(datas):
-            mujoco.mj_getState(model, d, x[i], full)
-        ctrl = np.stack([d.ctrl for d in datas])[:, None, :]
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            out, _ = ro.rollout(model, thread_datas, x, ctrl, nstep=nstep)
-            x = np.ascontiguousarray(out[:, -1])  # states only: the env would still need a forward pass
-        return time.perf_counter() - t0
-
-    times = {"mujoco.batch.Batch": [], "ThreadPoolExecutor + mj_step": [], "mujoco.rollout": []}
-    with ThreadPoolExecutor(threads) as pool, rollout.Rollout(nthread=threads) as ro:
-        for _ in range(repeats):
-            times["mujoco.batch.Batch"].append(run_batch())
-            times["ThreadPoolExecutor + mj_step"].append(run_pool(pool))
-            times["mujoco.rollout"].append(run_rollout(ro))
-    return {name: n * calls / statistics.median(t) for name, t in times.items()}
 
 
 def main(argv=None) -> None:
