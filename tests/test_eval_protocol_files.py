@@ -1,0 +1,35 @@
+"""The protocol files in cfg/eval/: each loads, and the TL 0 and quick-check variants differ from the
+paper's protocol (cfg/eval/paper.yaml) only where their comments say, so a shipped set chosen on the
+quick check is judged on the paper's courses, episodes and command."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from vbcom.evaluation.protocol import load_eval_cfg
+
+EVAL = Path(__file__).resolve().parents[1] / "cfg" / "eval"
+
+
+def _diff(a, b) -> dict:
+    x, y = dataclasses.asdict(a), dataclasses.asdict(b)
+    return {k: y[k] for k in x if x[k] != y[k]}
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in EVAL.glob("*.yaml")))
+def test_every_protocol_file_loads(name):
+    assert load_eval_cfg(EVAL / name).episodes >= 1
+
+
+def test_level0_is_the_papers_protocol_at_the_lowest_level():
+    assert _diff(load_eval_cfg(EVAL / "paper.yaml"), load_eval_cfg(EVAL / "paper_level0.yaml")) == {
+        "terrain_level": 0.0}
+
+
+@pytest.mark.parametrize("paper,quick", [("paper.yaml", "quick_check.yaml"),
+                                         ("paper_level0.yaml", "quick_check_level0.yaml")])
+def test_quick_check_is_the_papers_protocol_cut_to_two_methods_and_forward_noise(paper, quick):
+    assert _diff(load_eval_cfg(EVAL / paper), load_eval_cfg(EVAL / quick)) == {
+        "methods": ["vbcom", "vision"], "noises": ["forward"], "levels": [0.0, 1.0]}
