@@ -55,6 +55,14 @@ def _identity(data: bytes) -> tuple[str | None, int | None]:
         return None, None
 
 
+def _holds(init_from: dict, blob, data) -> bool:
+    """Whether a file (its git blob id and bytes, each read only when needed) is the run's source: the same
+    blob where the run recorded one, else a checkpoint of the same policy type and iteration."""
+    if "blob" in init_from:
+        return blob() == init_from["blob"]
+    return _identity(data()) == (init_from["policy_type"], int(init_from["iterations"]))
+
+
 def locate_source(init_from: dict, repo: str | Path) -> dict | None:
     """None where `init_from["path"]` still holds the source weights, or is not a file git has seen (then
     the recorded path is all there is). Otherwise {"path": the path relative to the repository, "commit":
@@ -69,26 +77,22 @@ def locate_source(init_from: dict, repo: str | Path) -> dict | None:
         rel = full.resolve().relative_to(top.resolve()).as_posix()
     except ValueError:
         return None
-    versions = _versions(top, rel)
-    if not versions:
+    if full.is_file() and _holds(init_from, lambda: blob_id(full), full.read_bytes):
         return None
-    want = (init_from["policy_type"], int(init_from["iterations"]))
-    if "blob" in init_from:
-        if full.is_file() and blob_id(full) == init_from["blob"]:
-            return None
-        found = [c for c, b in versions if b == init_from["blob"]][:1]  # the newest commit that wrote it
-    else:
-        if full.is_file() and _identity(full.read_bytes()) == want:
-            return None
-        blobs = {}
-        for commit, blob in versions:  # newest first: each blob is named by the newest commit holding it
-            if blob not in blobs and _identity(_git(top, "cat-file", "blob", blob, binary=True) or b"") == want:
-                blobs[blob] = commit
-        found = list(blobs.values())
+    def committed(blob: str) -> bytes:
+        return _git(top, "cat-file", "blob", blob, binary=True) or b""
+
+    found, seen = [], set()
+    for commit, blob in _versions(top, rel):  # newest first: each blob is named by the newest commit holding it
+        if blob not in seen and _holds(init_from, lambda: blob, lambda: committed(blob)):
+            found.append(commit)
+        seen.add(blob)
     if len(found) == 1:
         return {"path": rel, "commit": found[0]}
-    reason = (f"{len(found)} committed versions of it are {want[0]} policies at iteration {want[1]}" if found
-              else "no committed version of it holds them")
+    if not seen:  # git never saw the path: the recorded path is all there is
+        return None
+    reason = (f"{len(found)} committed versions of it are {init_from['policy_type']} policies at iteration "
+              f"{init_from['iterations']}" if found else "no committed version of it holds them")
     return {"path": rel, "commit": None, "reason": reason}
 
 
