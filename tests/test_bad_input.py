@@ -21,7 +21,7 @@ sys.path.insert(0, str(REPO))  # train.py and play.py live at the repository roo
 
 import play  # noqa: E402
 import train  # noqa: E402
-from test_play import _tiny_checkpoint  # noqa: E402
+from tiny_checkpoint import tiny_checkpoint  # noqa: E402
 from vbcom.cli import run_cli  # noqa: E402
 
 TRAIN = ["--robot", "g1", "--policy", "vision"]
@@ -46,9 +46,9 @@ def _assert_one_line(code, lines, prog, *fragments):
 @pytest.fixture(scope="module")
 def ckpts(tmp_path_factory):
     out = tmp_path_factory.mktemp("bad_input_ckpt")
-    found = {"g1_vision": _tiny_checkpoint("g1", "vision", out / "g1_vision.pt", 0),
-             "g1_blind": _tiny_checkpoint("g1", "blind", out / "g1_blind.pt", 1),
-             "h1_vision": _tiny_checkpoint("h1", "vision", out / "h1_vision.pt", 2)}
+    found = {"g1_vision": tiny_checkpoint("g1", "vision", out / "g1_vision.pt", 0),
+             "g1_blind": tiny_checkpoint("g1", "blind", out / "g1_blind.pt", 1),
+             "h1_vision": tiny_checkpoint("h1", "vision", out / "h1_vision.pt", 2)}
     whole = found["g1_vision"].read_bytes()
     (out / "truncated.pt").write_bytes(whole[: len(whole) // 2])
     # not random: a first byte 0x80 (a pickle PROTO opcode, 1 in 256 random files) made torch print a

@@ -8,31 +8,7 @@ import pytest
 import torch
 
 import play
-
-SMALL = ["policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32]", "policy.terrain_encoder_dims=[16,8]",
-         "policy.velocity_estimator_dims=[16]", "policy.return_estimator_dims=[16]",
-         "env.terrain.num_rows=2", "env.terrain.num_cols=4", "env.terrain.max_init_level=1",
-         "env.terrain.terrain_proportions={gap: 0.25, hurdle: 0.25, obstacle: 0.25, flat: 0.25}"]
-
-
-def _tiny_checkpoint(robot, kind, path, seed, extra=()):
-    """An untrained checkpoint written by the real runner (iteration 0)."""
-    from envs.parkour_env import ParkourEnv
-    from vbcom.config import compose, experiment_from_dict
-    from vbcom.runner import VBComRunner
-
-    resolved = compose(robot, kind, run={"num_envs": 2}, overrides=SMALL + list(extra))
-    exp = experiment_from_dict(resolved)
-    torch.manual_seed(seed)
-    VBComRunner(ParkourEnv(exp.env, exp.robot, num_envs=2, seed=0), resolved, log_dir=None).save(path)
-    return path
-
-
-@pytest.fixture(scope="module")
-def checkpoints(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ckpt")
-    return {kind: _tiny_checkpoint("g1", kind, out / f"{kind}.pt", seed) for seed, kind in enumerate(("vision", "blind"))}
-
+from tiny_checkpoint import tiny_checkpoint
 
 def _args(ck, out, *extra):
     return ["--vision", str(ck["vision"]), "--blind", str(ck["blind"]), "--cfg", "cfg/eval/smoke.yaml",
@@ -129,7 +105,7 @@ def test_vision_checkpoint_as_blind_is_refused(checkpoints, tmp_path):
 
 
 def test_checkpoints_of_different_robots_are_refused(checkpoints, tmp_path):
-    h1_blind = _tiny_checkpoint("h1", "blind", tmp_path / "h1_blind.pt", 2)
+    h1_blind = tiny_checkpoint("h1", "blind", tmp_path / "h1_blind.pt", 2)
     with pytest.raises(ValueError, match="different robots.*g1.*h1"):
         play.main(["--vision", str(checkpoints["vision"]), "--blind", str(h1_blind), "--cfg", "cfg/eval/smoke.yaml",
                    "--out", str(tmp_path), "--no-progress"])
@@ -155,7 +131,7 @@ def test_period_ablation_uses_each_variant_checkpoint_period(checkpoints, tmp_pa
 
 
 def _tiny_checkpoint_with(tmp_path, kind, period):
-    return _tiny_checkpoint("g1", kind, tmp_path / f"{kind}_T{period}.pt", period,
+    return tiny_checkpoint("g1", kind, tmp_path / f"{kind}_T{period}.pt", period,
                             extra=[f"train.estimators.switch_period={period}"])
 
 
@@ -234,154 +210,9 @@ def test_video_needs_a_video_file_name(checkpoints, tmp_path):
         play.main(_args(checkpoints, tmp_path / "out", "--video", str(tmp_path / "x.avi")))
 
 
-def _eval_env(checkpoints, cfg, num_envs):
-    import robots
-    from envs.parkour_env import ParkourEnv
-    from vbcom.checkpoint import load_policy
-    from vbcom.evaluation.runner import eval_env_cfg
-
-    vision = load_policy(checkpoints["vision"])
-    return vision, ParkourEnv(eval_env_cfg(vision.cfg, cfg), robots.load("g1"), num_envs=num_envs, seed=0)
-
-
-def test_set_eval_mode_with_one_type_per_robot_puts_each_on_its_own_type(checkpoints):
-    from vbcom.evaluation.protocol import EvalCfg
-
-    _, env = _eval_env(checkpoints, EvalCfg(max_episode_s=0.4), 6)
-    wanted = ["gap", "gap", "hurdle", "obstacle", "obstacle", "flat"]
-    env.set_eval_mode(level=1.0, terrain_type=wanted)
-    rows, cols = env.eval_tiles
-    assert [env.terrain.col_types[c] for c in cols.tolist()] == wanted
-    assert set(rows.tolist()) == {int(np.argmin(np.abs(env.terrain.levels - 1.0)))}
-    with pytest.raises(ValueError, match="5 types for 6 robots"):
-        env.set_eval_mode(terrain_type=wanted[:5])
-    with pytest.raises(ValueError, match="'stairs' has no column"):
-        env.set_eval_mode(terrain_type=wanted[:5] + ["stairs"])
-
-
-def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_robots(checkpoints):
-    """terrains x repeats of one (method, noise, level) in one batch: every robot's episode lands in exactly
-    one result, the block of (terrain, repeat) ran on that terrain, and the split equals the whole record."""
-    from vbcom.evaluation import runner
-    from vbcom.evaluation.methods import MethodSpec
-    from vbcom.evaluation.protocol import EvalCfg
-
-    cfg = EvalCfg(methods=["vision", "blind"], noises=["forward"], levels=[0.0, 1.0], terrains=["gap", "hurdle"],
-                  repeats=2, episodes=3, max_episode_s=0.3)
-    assert runner.batch_size(cfg) == 12
-    vision, env = _eval_env(checkpoints, cfg, runner.batch_size(cfg))
-    from vbcom.checkpoint import load_policy
-
-    shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
-    records = []
-    real = runner.run_setting
-
-    def spy(env_, method, cfg_, terrain, noise, level, seed):
-        rec = real(env_, method, cfg_, terrain, noise, level, seed)
-        records.append((terrain, noise, level, seed, rec.arrays()))
-        rows, cols = env_.eval_tiles
-        assert [env_.terrain.col_types[c] for c in cols.tolist()] == terrain  # every robot on its own type
-        return rec
-
-    runner.run_setting = spy
-    try:
-        results = runner.evaluate(cfg, [MethodSpec("vision"), MethodSpec("blind")], shared, lambda: env, progress=False)
-    finally:
-        runner.run_setting = real
-    # vision: 2 levels x (2 terrains x 2 repeats); blind (no heightmap): once, noise 'none'
-    assert len(records) == 3 and all(seed == 0 for *_, seed, _ in records)
-    assert records[0][0] == ["gap"] * 6 + ["hurdle"] * 6
-    assert len(results) == 3 * 4
-    keys = [(r.kind, r.terrain, r.noise, r.level, r.repeat) for r in results]
-    assert len(set(keys)) == len(keys)
-    assert {(r.terrain, r.repeat) for r in results} == {("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)}
-    for (terrain, noise, level, _, whole), block in zip(records, (results[0:4], results[4:8], results[8:12])):
-        for g, r in enumerate(block):
-            assert r.arrays["reward"].shape[1] == 3 and r.arrays["failed"].shape == (3,)
-            np.testing.assert_array_equal(r.arrays["reward"], whole["reward"][:, 3 * g:3 * g + 3])
-            np.testing.assert_array_equal(r.arrays["failed"], whole["failed"][3 * g:3 * g + 3])
-            assert terrain[3 * g] == r.terrain
-    # the env must be built for the layout: a wrong size is one clear error, not a silent mismatch
-    with pytest.raises(ValueError, match="the protocol's batch 12"):
-        runner.evaluate(cfg, [MethodSpec("vision")], shared, lambda: _eval_env(checkpoints, cfg, 3)[1], progress=False)
-
-
-def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
-    from vbcom.evaluation import runner
-    from vbcom.evaluation.methods import MethodSpec
-    from vbcom.evaluation.protocol import EvalCfg
-
-    assert runner.batch_size(EvalCfg(batch="setting", episodes=10, repeats=3)) == 10
-    assert runner.batch_size(EvalCfg(episodes=10, repeats=3)) == 90  # gap, hurdle, obstacle x 3 repeats x 10
-    with pytest.raises(ValueError, match="unknown batch layout 'all'; valid batch layouts: "
-                                         r"\['terrains_repeats', 'setting'\]"):
-        EvalCfg(batch="all")
-    cfg = EvalCfg(batch="setting", methods=["vision"], noises=["forward"], levels=[1.0], terrains=["gap", "hurdle"],
-                  repeats=2, episodes=2, max_episode_s=0.3)
-    vision, env = _eval_env(checkpoints, cfg, 2)
-    seeds = []
-    real = runner.run_setting
-
-    def spy(env_, method, cfg_, terrain, noise, level, seed):
-        seeds.append((terrain, seed))
-        return real(env_, method, cfg_, terrain, noise, level, seed)
-
-    runner.run_setting = spy
-    try:
-        results = runner.evaluate(cfg, [MethodSpec("vision")], {"vision": vision}, lambda: env, progress=False)
-    finally:
-        runner.run_setting = real
-    assert seeds == [("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)]  # repeat r: seed * 1000 + r
-    assert [(r.terrain, r.repeat, r.arrays["reward"].shape[1]) for r in results] == [
-        ("gap", 0, 2), ("gap", 1, 2), ("hurdle", 0, 2), ("hurdle", 1, 2)]
-
-
-def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episode():
-    from vbcom.evaluation.recorder import ACTION_RATE_KEY, SettingRecorder
-    rec = SettingRecorder(2)
-    zeros, no = torch.zeros(2), torch.zeros(2, dtype=torch.bool)
-    # robot 0: actions (0, 0), (1, 0), (1, 2), (1, 2): changes 1, 4, 0 -> 5 / 3. Robot 1: (0, 0), (3, 0), then
-    # done on step 2; its later (auto-reset) steps do not count -> 9 / 1
-    actions = [[[0, 0], [0, 0]], [[1, 0], [3, 0]], [[1, 2], [5, 5]], [[1, 2], [9, 9]]]
-    for t, a in enumerate(actions):
-        done = torch.tensor([False, t == 1])
-        rec.step(zeros, zeros, no, zeros, done, no, actions=torch.tensor(a, dtype=torch.float32))
-    np.testing.assert_allclose(rec.mean_action_rate(), [5 / 3, 9.0])
-    assert rec.arrays()[ACTION_RATE_KEY].shape == (2,)
-    assert SettingRecorder(2).mean_action_rate() is None
-
-
-def test_hold_option_reaches_the_switching_rule(checkpoints):
-    from vbcom.checkpoint import load_policy
-    from vbcom.evaluation.methods import build_method
-    from vbcom.evaluation.protocol import load_eval_cfg
-
-    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
-    cfg = load_eval_cfg("cfg/eval/smoke.yaml")
-    for extra, hold_vision in (((), True), (("--hold", "blind"), False)):
-        args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
-        spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
-        assert build_method(spec, shared, 2).policy.rule.hold_vision is hold_vision
-
-
-def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the_goal_counts():
-    from vbcom.evaluation.recorder import pool
-
-    def rec(steps, goals):
-        return {"reward": np.ones((steps, 1)), "goals": np.array(goals, dtype=float).reshape(steps, 1),
-                "collision": np.ones((steps, 1), bool), "speed": np.ones((steps, 1)),
-                "active": np.ones((steps, 1), bool), "failed": np.array([steps == 1])}
-
-    out = pool([rec(3, [0, 1, 2]), rec(1, [1])])
-    assert out["goals"].tolist() == [[0, 1], [1, 1], [2, 1]]  # the short episode's count stays at 1
-    assert out["active"].tolist() == [[True, True], [True, False], [True, False]]
-    assert out["reward"][:, 1].tolist() == [1, 0, 0] and not out["collision"][1:, 1].any()
-    assert out["failed"].tolist() == [False, True]
-
-
 def test_a_pair_on_different_reward_scales_is_noted_once_in_the_header(tmp_path, capsys):
     # the vision run's penalties weighted x0.3, the blind run's x0.2: their return estimates are not comparable
-    ck = {kind: _tiny_checkpoint("g1", kind, tmp_path / f"{kind}.pt", seed,
+    ck = {kind: tiny_checkpoint("g1", kind, tmp_path / f"{kind}.pt", seed,
                                  extra=["env.rewards.regularisation_curriculum.enabled=true",
                                         f"env.rewards.regularisation_curriculum.pin_scale={pin}"])
           for seed, (kind, pin) in enumerate((("vision", 0.3), ("blind", 0.2)))}
@@ -402,9 +233,9 @@ def test_a_pair_on_different_reward_scales_is_noted_once_in_the_header(tmp_path,
 def test_a_checkpoint_trained_on_another_robot_setting_is_noted_by_name(tmp_path, capsys):
     # vision trained with a doubled action scale (dynamics) and a feet_edge weight (reward only): the
     # evaluation builds today's robot, so the header names the dynamics key and leaves reward weights out
-    ck = {"vision": _tiny_checkpoint("g1", "vision", tmp_path / "vision.pt", 0,
+    ck = {"vision": tiny_checkpoint("g1", "vision", tmp_path / "vision.pt", 0,
                                      extra=["robot.action_scale=0.5", "robot.reward_weights.feet_edge=-1.0"]),
-          "blind": _tiny_checkpoint("g1", "blind", tmp_path / "blind.pt", 1)}
+          "blind": tiny_checkpoint("g1", "blind", tmp_path / "blind.pt", 1)}
     play.main(_args(ck, tmp_path / "out", "--methods", "vbcom"))
     notes = [line for line in capsys.readouterr().out.splitlines() if "robot differs" in line]
     assert notes == ["note: the vision checkpoint's robot differs from today's cfg/robot/g1.yaml in action_scale; "

@@ -4,7 +4,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from test_play import _tiny_checkpoint
+from tiny_checkpoint import tiny_checkpoint
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -17,8 +17,8 @@ def _python_block_after(marker: str) -> str:
 
 def test_notebook_snippet_runs_as_written(tmp_path, capsys):
     code = _python_block_after("In a notebook")
-    vision = _tiny_checkpoint("g1", "vision", tmp_path / "v.pt", 0)
-    blind = _tiny_checkpoint("g1", "blind", tmp_path / "b.pt", 1)
+    vision = tiny_checkpoint("g1", "vision", tmp_path / "v.pt", 0)
+    blind = tiny_checkpoint("g1", "blind", tmp_path / "b.pt", 1)
     assert code.count('"runs/g1_vision/model_3000.pt"') == 1 and code.count('"runs/g1_blind/model_3000.pt"') == 1
     code = code.replace("runs/g1_vision/model_3000.pt", str(vision)).replace("runs/g1_blind/model_3000.pt", str(blind))
     code = code.replace("range(100)", "range(10)")  # the snippet's loop, shorter

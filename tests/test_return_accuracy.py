@@ -8,7 +8,7 @@ import torch
 
 import play
 from vbcom.evaluation import return_accuracy as ra
-from test_play import _args, checkpoints  # noqa: F401  (module fixture: tiny vision and blind files)
+from test_play import _args
 
 
 def test_discounted_returns_cut_after_a_done():
@@ -94,13 +94,13 @@ def _naive_targets(rewards, dones, gamma, horizon, lam, target):
 @pytest.mark.parametrize("target", ["td_lambda", "mc"])
 def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints, tmp_path, target):  # noqa: F811
     """The realised target follows the checkpoint's own estimator target (the paper's or the MC ablation's)."""
-    from test_play import _tiny_checkpoint
+    from tiny_checkpoint import tiny_checkpoint
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.methods import MethodSpec, build_method
     from vbcom.evaluation.protocol import EvalCfg
     from vbcom.evaluation.runner import reseed, terrain_batches
 
-    path = checkpoints["blind"] if target == "td_lambda" else _tiny_checkpoint(
+    path = checkpoints["blind"] if target == "td_lambda" else tiny_checkpoint(
         "g1", "blind", tmp_path / "mc.pt", 1, extra=["train.estimators.return_target=mc"])
     blind = load_policy(path)
     cfg = EvalCfg(methods=["blind"], terrains=["hurdle", "obstacle"], repeats=1, episodes=2, max_episode_s=0.4,
@@ -147,11 +147,11 @@ def test_measure_matches_the_definition_on_a_replayed_rollout(checkpoints, tmp_p
 
 def test_the_reward_is_the_checkpoints_own(tmp_path):
     """Reward weights set for the run (`--set robot.reward_weights.*`) are paid, not the robot YAML's."""
-    from test_play import _tiny_checkpoint
+    from tiny_checkpoint import tiny_checkpoint
     from vbcom.checkpoint import load_policy
     from vbcom.evaluation.protocol import EvalCfg
 
-    path = _tiny_checkpoint("g1", "blind", tmp_path / "b.pt", 0, extra=["robot.reward_weights.tracking_yaw=0.5",
+    path = tiny_checkpoint("g1", "blind", tmp_path / "b.pt", 0, extra=["robot.reward_weights.tracking_yaw=0.5",
                                                                         "robot.reward_weights.feet_edge=-1.0"])
     env = ra.training_reward_env(load_policy(path), EvalCfg(max_episode_s=0.4), 2)
     weights = env.robot.reward_weights

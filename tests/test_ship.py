@@ -16,7 +16,7 @@ sys.path.insert(0, str(REPO))  # ship.py, train.py and play.py live at the repos
 import play  # noqa: E402
 import ship  # noqa: E402
 import train  # noqa: E402
-from test_play import SMALL  # noqa: E402
+from tiny_checkpoint import SMALL  # noqa: E402
 from test_training import TINY  # noqa: E402
 from test_source_weights import git_blob  # noqa: E402
 from vbcom.checkpoint import OPTIMIZER_KEYS, load_checkpoint, load_policy  # noqa: E402

@@ -22,12 +22,12 @@ def shipped(tmp_path_factory) -> dict[str, Path]:
     if found:
         assert {"vision", "blind"} <= set(found), f"{SHIPPED} ships {sorted(found)}: vision and blind belong together"
         return found
-    from test_play import _tiny_checkpoint
+    from tiny_checkpoint import tiny_checkpoint
 
     out = tmp_path_factory.mktemp("shipped")
     made = {}
     for seed, role in enumerate(("vision", "blind")):
-        full = _tiny_checkpoint("g1", role, out / f"full_{role}.pt", seed)
+        full = tiny_checkpoint("g1", role, out / f"full_{role}.pt", seed)
         made[role] = write_slim(full, out / "g1" / f"{role}.pt")
     return made
 

@@ -1,0 +1,21 @@
+"""Tiny untrained checkpoints written by the real runner, for tests that load, compose and evaluate policies
+in seconds (play.py, ship.py, the README's commands)."""
+import torch
+
+SMALL = ["policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32]", "policy.terrain_encoder_dims=[16,8]",
+         "policy.velocity_estimator_dims=[16]", "policy.return_estimator_dims=[16]",
+         "env.terrain.num_rows=2", "env.terrain.num_cols=4", "env.terrain.max_init_level=1",
+         "env.terrain.terrain_proportions={gap: 0.25, hurdle: 0.25, obstacle: 0.25, flat: 0.25}"]
+
+
+def tiny_checkpoint(robot, kind, path, seed, extra=()):
+    """An untrained checkpoint written by the real runner (iteration 0)."""
+    from envs.parkour_env import ParkourEnv
+    from vbcom.config import compose, experiment_from_dict
+    from vbcom.runner import VBComRunner
+
+    resolved = compose(robot, kind, run={"num_envs": 2}, overrides=SMALL + list(extra))
+    exp = experiment_from_dict(resolved)
+    torch.manual_seed(seed)
+    VBComRunner(ParkourEnv(exp.env, exp.robot, num_envs=2, seed=0), resolved, log_dir=None).save(path)
+    return path
