@@ -8,6 +8,7 @@ import torch
 import play
 from test_play import _args
 
+
 def _eval_env(checkpoints, cfg, num_envs):
     import robots
     from envs.parkour_env import ParkourEnv
