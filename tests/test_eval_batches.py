@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import play
-from test_play import _args
+from tiny_checkpoint import play_args as _args
 
 
 def _eval_env(checkpoints, cfg, num_envs):

@@ -8,12 +8,7 @@ import pytest
 import torch
 
 import play
-from tiny_checkpoint import tiny_checkpoint
-
-def _args(ck, out, *extra):
-    return ["--vision", str(ck["vision"]), "--blind", str(ck["blind"]), "--cfg", "cfg/eval/smoke.yaml",
-            "--max-episode-s", "0.4", "--repeats", "1", "--out", str(out), "--no-progress", *extra]
-
+from tiny_checkpoint import play_args as _args, tiny_checkpoint
 
 def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints, tmp_path):
     res = play.main(_args(checkpoints, tmp_path / "a"))

@@ -8,7 +8,7 @@ import torch
 
 import play
 from vbcom.evaluation import return_accuracy as ra
-from test_play import _args
+from tiny_checkpoint import play_args as _args
 
 
 def test_discounted_returns_cut_after_a_done():

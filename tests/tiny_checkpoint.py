@@ -19,3 +19,10 @@ def tiny_checkpoint(robot, kind, path, seed, extra=()):
     torch.manual_seed(seed)
     VBComRunner(ParkourEnv(exp.env, exp.robot, num_envs=2, seed=0), resolved, log_dir=None).save(path)
     return path
+
+
+def play_args(ck, out, *extra):
+    """play.py's arguments for the smoke protocol on a tiny pair ({"vision": path, "blind": path}), cut to
+    0.4 s episodes and one repeat."""
+    return ["--vision", str(ck["vision"]), "--blind", str(ck["blind"]), "--cfg", "cfg/eval/smoke.yaml",
+            "--max-episode-s", "0.4", "--repeats", "1", "--out", str(out), "--no-progress", *extra]
