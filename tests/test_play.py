@@ -10,6 +10,7 @@ import torch
 import play
 from tiny_checkpoint import play_args as _args, tiny_checkpoint
 
+
 def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints, tmp_path):
     res = play.main(_args(checkpoints, tmp_path / "a"))
     a = tmp_path / "a"
