@@ -94,8 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "checkpoint's meta, where VBComPolicy finds it by default")
     p.add_argument("--return-accuracy", action="store_true",
                    help="measure how well each given policy's return estimator predicts the return it then collects "
-                        "(alone, clean perception, the protocol's terrains and level; "
-                        "vbcom/evaluation/return_accuracy.py) and exit")
+                        "(alone, the protocol's terrains and level; clean perception, or with --noise / --levels "
+                        "each of the protocol's noises and levels; vbcom/evaluation/return_accuracy.py) and exit")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--debug", action="store_true", help="show tracebacks (also: VBCOM_DEBUG=1)")
     return p
@@ -314,7 +314,10 @@ def _main(argv=None) -> dict:
     if args.return_accuracy:
         from vbcom.evaluation import return_accuracy
 
-        results = [return_accuracy.measure(lp, role, cfg, progress=not args.no_progress) for role, lp in shared.items()]
+        # clean maps unless --noise / --levels ask for the protocol's noises (nothing given is ignored)
+        settings = return_accuracy.noise_settings(cfg, explicit=args.noise is not None or args.levels is not None)
+        results = [r for role, lp in shared.items()
+                   for r in return_accuracy.measure_settings(lp, role, cfg, settings, progress=not args.no_progress)]
         paths = return_accuracy.write_report(results, out)
         print(paths["accuracy_md"].read_text())
         print("wrote " + ", ".join(str(p) for p in paths.values()))

@@ -166,7 +166,7 @@ def test_play_return_accuracy_writes_the_report(checkpoints, tmp_path):  # noqa:
     saved = json.loads((out / "return_accuracy.json").read_text())
     assert [r["role"] for r in saved] == roles and saved[0]["period"] == 50
     md = (out / "return_accuracy.md").read_text()
-    assert "| Policy | Terrain | Estimate | Realised | Bias |" in md and "| blind (x" in md
+    assert "| Policy | Map | Terrain | Estimate | Realised | Bias |" in md and "| blind (x1) | no map |" in md
     assert (out / "figures" / "return_accuracy.png").is_file()
     with pytest.raises(ValueError, match="--return-accuracy and --calibrate-guard are separate runs"):
         play.main(_args(checkpoints, out, "--return-accuracy", "--calibrate-guard"))
@@ -190,3 +190,30 @@ def test_measure_pools_batches_by_terrain(checkpoints):  # noqa: F811
         for stat in ("estimate", "realised", "bias"):
             assert both[terrain][stat] == pytest.approx(alone[terrain][stat], rel=1e-6, abs=1e-9)
     assert both["all"]["steps"] == both["hurdle"]["steps"] + both["obstacle"]["steps"]
+
+
+def test_noisy_maps_are_measured_on_the_same_courses(checkpoints, tmp_path):  # noqa: F811
+    """--return-accuracy with --noise / --levels: one row per map for a map-reading policy, on the same
+    courses (a 0-level noise is the clean map), and a single 'no map' row for the blind policy."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.protocol import EvalCfg
+
+    cfg = EvalCfg(methods=["vision"], terrains=["hurdle"], noises=["forward"], levels=[0.0, 1.0], repeats=1,
+                  episodes=2, max_episode_s=0.4, physics_threads=1)
+    vision = load_policy(checkpoints["vision"])
+    clean = ra.measure(vision, "vision", cfg, tail_discount=0.9)
+    assert clean["hurdle"]["steps"] > 0
+    rows = ra.measure_settings(vision, "vision", cfg, ra.noise_settings(cfg, explicit=True), tail_discount=0.9)
+    assert [(r["noise"], r["level"]) for r in rows] == [("forward", 0.0), ("forward", 1.0)]
+    assert [ra.map_label(r) for r in rows] == ["clean", "forward 1"]
+    for stat in ("estimate", "realised", "steps"):
+        assert rows[0]["hurdle"][stat] == pytest.approx(clean["hurdle"][stat], rel=1e-6, abs=1e-9)
+    assert ra.noise_settings(cfg, explicit=False) == [("gaussian", 0.0)]
+    blind = ra.measure_settings(load_policy(checkpoints["blind"]), "blind", cfg, ra.noise_settings(cfg, True),
+                                tail_discount=0.9)
+    assert len(blind) == 1 and ra.map_label(blind[0]) == "no map"
+    out = tmp_path / "acc"
+    play.main(_args(checkpoints, out, "--return-accuracy", "--noise", "forward", "--levels", "0,1"))
+    md = (out / "return_accuracy.md").read_text()
+    assert "| vision (x" in md and "| clean | hurdle |" in md and "| forward 1 | hurdle |" in md
+    assert "| no map | hurdle |" in md

@@ -259,22 +259,26 @@ def plot_training_curves(log_dirs: dict[str, Path], path: Path,
 
 
 def plot_return_accuracy(results: list[dict], path: Path) -> Path:
-    """Bars per terrain: each policy's mean estimated return beside the mean return it realised."""
-    from vbcom.evaluation.return_accuracy import stat_groups
+    """Bars per terrain: each policy's (and map's) mean estimated return beside the mean return it realised."""
+    from vbcom.evaluation.return_accuracy import map_label, stat_groups
 
     terrains = stat_groups(results[0]) if results else []
-    fig, ax = plt.subplots(figsize=(2.2 * max(1, len(terrains)) + 2.0, 3.8))
+    fig, ax = plt.subplots(figsize=(2.2 * max(1, len(terrains)) + 0.4 * len(results) + 2.0, 3.8))
     x = np.arange(len(terrains))
     bars = [(p, res, kind) for p, res in enumerate(results) for kind in ("estimate", "realised")]
     width = 0.8 / max(1, len(bars))
-    for i, (p, res, kind) in enumerate(bars):  # one colour per policy; realised hatched and paler
+    maps = list(dict.fromkeys(map_label(res) for res in results if map_label(res) != "no map"))
+    several = len(maps) > 1
+    for i, (p, res, kind) in enumerate(bars):  # one colour per policy and map; realised hatched and paler
         values = [res[t][kind] for t in terrains]
-        ax.bar(x + (i - (len(bars) - 1) / 2) * width, values, width, label=f"{res['role']} {kind}",
+        name = f"{res['role']} ({map_label(res)})" if several else res["role"]
+        ax.bar(x + (i - (len(bars) - 1) / 2) * width, values, width, label=f"{name} {kind}",
                color=f"C{p}", hatch="" if kind == "estimate" else "//", alpha=0.9 if kind == "estimate" else 0.45)
     ax.set_xticks(x, terrains)
     ax.axhline(0.0, color="black", lw=0.6)
     ax.set_ylabel("return (lambda window, training reward)")
     level = results[0]["terrain_level"] if results else ""
-    ax.set_title(f"return estimates against realised returns, TL {level}, clean perception")
-    ax.legend(fontsize=8, ncol=2)
+    maps = f", {maps[0]} perception" if len(maps) == 1 else ""
+    ax.set_title(f"return estimates against realised returns, TL {level}{maps}")
+    ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)

@@ -5,7 +5,9 @@ only if both estimators are unbiased in one unit. The estimator learns the targe
 (`train.estimators.return_target`: the paper's lambda-weighted window of GAE returns over [t, t + T], or
 the Monte-Carlo ablation's discounted reward sum over that window; `vbcom.return_targets`). Its realised
 counterpart here: the policy acts alone on
-the protocol's terrains at the protocol's level (clean perception, deterministic actions), the reward is
+the protocol's terrains at the protocol's level (deterministic actions; clean perception, or each of the
+protocol's noises and levels when asked: does the vision estimate fall when a misleading map makes the
+vision policy collect less, the fall VB-Com's switch needs to see?), the reward is
 the checkpoint's own: its robot configuration's reward weights (a `--set robot.reward_weights.*` of its run
 included) and its regularisation weight, the units its estimator learnt (play.py's Table I instead scores
 every method with the robot YAML's weights at full regularisation, the paper's table), the discounted
@@ -104,26 +106,55 @@ def env_cfg_at_training_weight(loaded, eval_cfg):
     return dataclasses.replace(env_cfg, rewards=dataclasses.replace(env_cfg.rewards, regularisation_curriculum=pinned))
 
 
-@torch.no_grad()
-def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: bool = False) -> dict:
-    """Return-estimator accuracy of `loaded` acting alone as `role` (vision, blind or noisy) on the protocol's
-    terrains x repeats at its terrain level: {terrain: stats, "all": stats, plus the settings used}."""
-    from tqdm import tqdm
+def noise_settings(eval_cfg, explicit: bool) -> list[tuple[str, float]]:
+    """(noise, level) at which a map-reading policy is measured: clean perception unless the protocol's
+    noises and levels were asked for (`explicit`: play.py's --noise or --levels), then each of them."""
+    if not explicit:
+        return [("gaussian", 0.0)]
+    return [(n, float(lv)) for n in eval_cfg.noises for lv in eval_cfg.levels]
 
+
+def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: bool = False,
+            noise: str = "gaussian", level: float = 0.0) -> dict:
+    """Return-estimator accuracy of `loaded` acting alone as `role` (vision, blind or noisy) on the protocol's
+    terrains x repeats at its terrain level, its map under `noise` at `level` (clean by default):
+    {terrain: stats, "all": stats, plus the settings used}."""
+    return measure_settings(loaded, role, eval_cfg, [(noise, level)], tail_discount, progress)[0]
+
+
+@torch.no_grad()
+def measure_settings(loaded, role: str, eval_cfg, settings: list[tuple[str, float]], tail_discount: float = 0.05,
+                     progress: bool = False) -> list[dict]:
+    """`measure` at each (noise, level) of `settings`, on the same courses (each batch reseeded alike), so
+    that the rows compare one policy's estimates and returns as its map degrades. A policy that reads no
+    map is measured once (noise 'none'): noise cannot change what it does."""
     from vbcom.evaluation.methods import MethodSpec, build_method
-    from vbcom.evaluation.runner import batch_size, reseed, terrain_batches
-    from vbcom.vbcom_policy import cfg_get, checkpoint_period
+    from vbcom.evaluation.runner import batch_size
 
     env = training_reward_env(loaded, eval_cfg, batch_size(eval_cfg))
     method = build_method(MethodSpec(role), {role: loaded}, env.num_envs)
+    if not method.uses_heightmap:
+        settings = [("none", None)]
+    return [_measure_one(env, method, loaded, role, eval_cfg, noise, level, tail_discount, progress)
+            for noise, level in settings]
+
+
+def _measure_one(env, method, loaded, role, eval_cfg, noise, level, tail_discount, progress) -> dict:
+    from tqdm import tqdm
+
+    from vbcom.evaluation.runner import reseed, terrain_batches
+    from vbcom.vbcom_policy import cfg_get, checkpoint_period
+
     gamma = float(cfg_get(loaded.cfg, "train.algorithm.gamma"))
     lam = float(cfg_get(loaded.cfg, "train.estimators.lam"))
     horizon = checkpoint_period(loaded)
     target_kind = str(cfg_get(loaded.cfg, "train.estimators.return_target"))
     tail = tail_steps(gamma, tail_discount)
     est, tgt, mask, kinds = [], [], [], []
-    for terrain, seed in tqdm(terrain_batches(eval_cfg), desc=f"return accuracy ({role})", disable=not progress):
-        env.perception.set_noise("gaussian", 0.0)
+    label = map_label({"noise": noise, "level": level})
+    for terrain, seed in tqdm(terrain_batches(eval_cfg), desc=f"return accuracy ({role}, {label})",
+                              disable=not progress):
+        env.perception.set_noise(*(("gaussian", 0.0) if level is None else (noise, level)))
         reseed(env, seed)
         env.set_eval_mode(level=eval_cfg.terrain_level, terrain_type=terrain)
         obs = env.get_observations()
@@ -154,14 +185,20 @@ def measure(loaded, role: str, eval_cfg, tail_discount: float = 0.05, progress: 
 
     est, tgt, mask = side_by_side(est), side_by_side(tgt), side_by_side([m.float() for m in mask]).bool()
     result = {"role": role, "checkpoint": str(loaded.path), "regularisation_scale": loaded.regularisation_scale,
-              "terrain_level": eval_cfg.terrain_level, "return_target": target_kind, "gamma": gamma, "lambda": lam,
-              "period": horizon,
-              "tail_steps": tail}
+              "terrain_level": eval_cfg.terrain_level, "noise": noise, "level": level, "return_target": target_kind,
+              "gamma": gamma, "lambda": lam, "period": horizon, "tail_steps": tail}
     for terrain in dict.fromkeys(kinds):
         cols = torch.tensor([k == terrain for k in kinds])
         result[terrain] = accuracy_stats(est[:, cols], tgt[:, cols], mask[:, cols])
     result["all"] = accuracy_stats(est, tgt, mask)
     return result
+
+
+def map_label(result: dict) -> str:
+    """What the policy's map was in a `measure` result: 'clean', 'no map' or '<noise> <level>'."""
+    if result.get("level") is None:
+        return "no map" if result.get("noise") == "none" else "clean"
+    return "clean" if result["level"] == 0.0 else f"{result['noise']} {result['level']:g}"
 
 
 STAT_COLUMNS = ("estimate", "realised", "bias", "slope", "correlation", "steps")
@@ -174,13 +211,14 @@ def stat_groups(result: dict) -> list[str]:
 
 def table(results: list[dict]) -> str:
     """Markdown: one row per (policy, terrain, pooled) with the accuracy statistics."""
-    lines = ["| Policy | Terrain | " + " | ".join(c.capitalize() for c in STAT_COLUMNS) + " |",
-             "|---|---|" + "---|" * len(STAT_COLUMNS)]
+    lines = ["| Policy | Map | Terrain | " + " | ".join(c.capitalize() for c in STAT_COLUMNS) + " |",
+             "|---|---|---|" + "---|" * len(STAT_COLUMNS)]
     for res in results:
         for key in stat_groups(res):
             s = res[key]
             cells = [f"{s[c]:.3f}" if c != "steps" else str(s[c]) for c in STAT_COLUMNS]
-            lines.append(f"| {res['role']} (x{res['regularisation_scale']:.3g}) | {key} | " + " | ".join(cells) + " |")
+            lines.append(f"| {res['role']} (x{res['regularisation_scale']:.3g}) | {map_label(res)} | {key} | "
+                         + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -194,7 +232,8 @@ def write_report(results: list[dict], out) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     level = results[0]["terrain_level"] if results else None
-    md = (f"# Return-estimator accuracy (TL {level}, clean perception, each policy alone)\n\n"
+    md = (f"# Return-estimator accuracy (TL {level}, each policy alone)\n\n"
+          "Map: the perception each policy acted on (the same courses in every row of a policy). "
           "Estimate: the policy's own G^e; realised: the same lambda window of its discounted returns, the "
           "checkpoint's own reward (its reward weights and regularisation weight; "
           "vbcom/evaluation/return_accuracy.py).\n\n" + table(results) + "\n")
