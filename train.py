@@ -20,8 +20,9 @@ into the blind actor's first layer (vbcom.blind_init), so the blind policy start
 policy does on flat ground; a vision run may start from a blind policy (`--policy vision --init-from
 runs/g1_blind/model_N.pt`): zero weights for the terrain latent (vbcom.vision_init), so it starts acting as
 the blind policy and learns what the heightmap adds. `--action-std` restarts the action noise
-of a resumed or initialised run. Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU,
-nccl with --device cuda); every process owns its own batch of --num-envs robots.
+of a resumed or initialised run (recorded in its checkpoints' meta; the model card lists the restarts).
+Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU, nccl with --device cuda); every
+process owns its own batch of --num-envs robots.
 """
 from __future__ import annotations
 

@@ -309,6 +309,22 @@ def test_a_run_resumed_from_a_shipped_file_continues_its_card(shipped, tmp_path)
             "the history says where earlier stretches differed):") in readme
 
 
+def test_the_card_names_the_action_noise_restarts_a_replay_must_repeat(runs, tmp_path):
+    """train.py --action-std on a resume is recorded in the run's meta; the card lists it and its Reproduce
+    command says it does not replay it."""
+    last = train.main(["--robot", "g1", "--policy", "blind", "--num-envs", str(ENVS), "--max-iterations", "1",
+                       "--run-dir", str(tmp_path / "std"), "--resume", str(runs["blind"]), "--action-std", "0.25",
+                       *SETS])
+    out = tmp_path / "ck" / "g1"
+    ship.main(["--blind", str(last), "--out", str(out), "--no-guard", "--machine", "m"])
+    card = load_checkpoint(out / "blind.pt")["meta"]["card"]
+    assert card["action_std_resets"] == [{"iteration": ITERS, "std": 0.25}]
+    readme = (out.parent / "README.md").read_text()
+    assert f"| action-noise restarts (train.py --action-std) | std 0.25 at iteration {ITERS} |" in readme
+    assert (f"it does not replay the action-noise restarts (std 0.25 at iteration {ITERS}): stop the run there "
+            "and resume it with that --action-std") in readme
+
+
 def test_a_resumed_card_without_a_stored_curve_counts_its_totals(runs):
     """A file shipped before cards stored curves: its totals still count, the curve starts at the resume."""
     from vbcom.model_card import card_facts

@@ -166,6 +166,12 @@ def test_action_std_restarts_the_learnt_noise_of_a_resumed_run(tmp_path, capsys)
     std = load_checkpoint(second)["actor_state_dict"]["distribution.std_param"]
     assert std.shape == learnt.shape and (std - 0.2).abs().max() < 0.01
     assert torch.all(std < 0.5)
+    # the restart is named in the meta (for the model card) and carried by a later resume
+    assert load_checkpoint(second)["meta"]["action_std_resets"] == [{"iteration": 1, "std": 0.2}]
+    third = train.main([*common, "--max-iterations", "1", "--run-dir", str(tmp_path / "c"), "--resume", str(second),
+                        "--action-std", "0.3"])
+    assert load_checkpoint(third)["meta"]["action_std_resets"] == [{"iteration": 1, "std": 0.2},
+                                                                   {"iteration": 2, "std": 0.3}]
 
 
 def test_passive_openmp_is_set_before_a_resume_checkpoint_loads_torch(tmp_path):

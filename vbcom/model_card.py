@@ -162,6 +162,7 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "goals_pct_final": _final(scalars["goals"], 100.0), "success_pct_final": _final(scalars["success"], 100.0),
         "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
         "init_from": ckpt["meta"].get("init_from"), "shipped_at": time.strftime("%Y-%m-%d %H:%M"),
+        "action_std_resets": ckpt["meta"].get("action_std_resets", []),
         **train_commands(config, iterations, shipped, ckpt["meta"].get("init_from")),
         "curve": pack_curve(scalars),
     }
@@ -268,6 +269,8 @@ def card_section(role: str, meta: dict, folder: Path, root: Path, reward_scale: 
         rows.insert(1, ("initialised from", f"the weights of `{src['path']}` ({src['policy_type']} policy, "
                                             f"{src['iterations']} iterations; train.py --init-from{fold}); "
                                             "the iterations and samples above are this run's own"))
+    if card.get("action_std_resets"):
+        rows.append(("action-noise restarts (train.py --action-std)", restarts_text(card)))
     if reward_scale is not None:
         rows.append(("regularisation weight of its reward", f"x{reward_scale:.3g} of the paper's weights (its return "
                      "estimator's units: VBComPolicy compares a vision and a blind estimate only on one weight)"))
@@ -309,8 +312,16 @@ def reproduce_heading(card: dict) -> str:
     if card.get("resumed_from"):
         notes.append(f"with this stretch's settings for all {card['iterations']} iterations; "
                      "the history says where earlier stretches differed")
+    if card.get("action_std_resets"):
+        notes.append(f"it does not replay the action-noise restarts ({restarts_text(card)}): stop the run there "
+                     "and resume it with that --action-std")
     head = "Reproduce" if card.get("init_from") else "Reproduce from scratch"
     return f"{head} ({'; '.join(notes)}):" if notes else f"{head}:"
+
+
+def restarts_text(card: dict) -> str:
+    """'std 0.25 at iteration 1,050; ...': the run's --action-std restarts, in order."""
+    return "; ".join(f"std {r['std']:g} at iteration {r['iteration']:,}" for r in card["action_std_resets"])
 
 
 HEADER = """# Shipped checkpoints

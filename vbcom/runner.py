@@ -203,7 +203,8 @@ class VBComRunner(OnPolicyRunner):
         A slim checkpoint (no optimiser states, vbcom.shipping) resumes models, normalisers, the iteration
         count and the adaptive learning rate with fresh optimisers. The env's curriculum state saved with it
         (the command curriculum's progress) is restored, and so is the run's meta["init_from"] (a run started
-        with --init-from keeps naming its source weights across resumes); the model card of a shipped file
+        with --init-from keeps naming its source weights across resumes), and so are its --action-std restarts
+        (meta["action_std_resets"]); the model card of a shipped file
         (or the one the checkpoint carries) is kept as meta["resumed_card"], from which ship.py continues it."""
         ckpt = load_checkpoint(path, map_location=map_location or self.device)
         check_compatible(ckpt, self.meta, path)
@@ -217,6 +218,8 @@ class VBComRunner(OnPolicyRunner):
         self._restore_env_curriculum(ckpt)
         if ckpt["meta"].get("init_from"):
             self.meta["init_from"] = ckpt["meta"]["init_from"]
+        if ckpt["meta"].get("action_std_resets"):  # this run's earlier --action-std restarts (not a source's)
+            self.meta["action_std_resets"] = [dict(r) for r in ckpt["meta"]["action_std_resets"]]
         carried = ckpt["meta"].get("card") or ckpt["meta"].get("resumed_card")
         if carried:  # a shipped file's card, or the one a resumed run carries: vbcom.card_lineage
             self.meta["resumed_card"] = carried
@@ -278,6 +281,9 @@ class VBComRunner(OnPolicyRunner):
         (0.30 -> 0.78 in 1,000 G1 iterations), and a resumed run would keep it."""
         param = self.alg.actor.set_action_std(std)
         self.alg.optimizer.state.pop(param, None)
+        # every checkpoint of the run names its restarts, so that its model card can say what a replay must repeat
+        self.meta.setdefault("action_std_resets", []).append(
+            {"iteration": int(self.current_learning_iteration), "std": float(std)})
 
     def last_checkpoint(self) -> Path | None:
         """The newest model_<it>.pt of this run's log folder."""
