@@ -208,6 +208,8 @@ def test_noisy_maps_are_measured_on_the_same_courses(checkpoints, tmp_path):  # 
     assert [ra.map_label(r) for r in rows] == ["clean", "forward 1"]
     for stat in ("estimate", "realised", "steps"):
         assert rows[0]["hurdle"][stat] == pytest.approx(clean["hurdle"][stat], rel=1e-6, abs=1e-9)
+    # the noise reaches the policy: its map changes its actions, so the robots' states and estimates differ
+    assert rows[1]["hurdle"]["estimate"] != pytest.approx(rows[0]["hurdle"]["estimate"], rel=1e-4, abs=1e-6)
     assert ra.noise_settings(cfg, explicit=False) == [("gaussian", 0.0)]
     blind = ra.measure_settings(load_policy(checkpoints["blind"]), "blind", cfg, ra.noise_settings(cfg, True),
                                 tail_discount=0.9)

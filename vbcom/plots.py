@@ -267,8 +267,8 @@ def plot_return_accuracy(results: list[dict], path: Path) -> Path:
     x = np.arange(len(terrains))
     bars = [(p, res, kind) for p, res in enumerate(results) for kind in ("estimate", "realised")]
     width = 0.8 / max(1, len(bars))
-    maps = list(dict.fromkeys(map_label(res) for res in results if map_label(res) != "no map"))
-    several = len(maps) > 1
+    map_labels = list(dict.fromkeys(map_label(res) for res in results if map_label(res) != "no map"))
+    several = len(map_labels) > 1
     for i, (p, res, kind) in enumerate(bars):  # one colour per policy and map; realised hatched and paler
         values = [res[t][kind] for t in terrains]
         name = f"{res['role']} ({map_label(res)})" if several else res["role"]
@@ -278,7 +278,7 @@ def plot_return_accuracy(results: list[dict], path: Path) -> Path:
     ax.axhline(0.0, color="black", lw=0.6)
     ax.set_ylabel("return (lambda window, training reward)")
     level = results[0]["terrain_level"] if results else ""
-    maps = f", {maps[0]} perception" if len(maps) == 1 else ""
-    ax.set_title(f"return estimates against realised returns, TL {level}{maps}")
+    one_map = f", {map_labels[0]} perception" if len(map_labels) == 1 else ""
+    ax.set_title(f"return estimates against realised returns, TL {level}{one_map}")
     ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)
