@@ -30,6 +30,6 @@ def test_level0_is_the_papers_protocol_at_the_lowest_level():
 
 @pytest.mark.parametrize("paper,quick", [("paper.yaml", "quick_check.yaml"),
                                          ("paper_level0.yaml", "quick_check_level0.yaml")])
-def test_quick_check_is_the_papers_protocol_cut_to_two_methods_and_forward_noise(paper, quick):
+def test_quick_check_is_the_papers_protocol_cut_to_two_methods_and_two_noises(paper, quick):
     assert _diff(load_eval_cfg(EVAL / paper), load_eval_cfg(EVAL / quick)) == {
-        "methods": ["vbcom", "vision"], "noises": ["forward"], "levels": [0.0, 1.0]}
+        "methods": ["vbcom", "vision"], "noises": ["forward", "floating"], "levels": [0.0, 1.0]}

@@ -1,6 +1,6 @@
 # The quick check that chooses which checkpoints to ship (docs/training_log.md, the model cards' history):
-# the paper's protocol cut to VB-Com and Vision at forward noise 0 and 100 %, about 3 min per level on one
-# core of the Zen 3 EPYC instead of 40. quick_check_level0.yaml: the same at TL = 0.
+# the paper's protocol cut to VB-Com and Vision at 0 % noise and at 100 % forward and floating noise, about
+# 5 min per level on one core of the Zen 3 EPYC instead of 40. quick_check_level0.yaml: the same at TL = 0.
 #   python play.py --cfg cfg/eval/quick_check.yaml --vision RUN/model_N.pt --blind RUN/model_M.pt \
 #       --max-joint-speed 15.35 --threads 1 --out /tmp/qc   [--seed 1: the second course set]
 # --max-joint-speed fixes VB-Com's guard: a vision file from runs/ has no calibrated one (then 10 rad/s),
@@ -9,5 +9,8 @@
 # Every key left out is EvalCfg's default (vbcom/evaluation/protocol.py), which is the paper's protocol as
 # cfg/eval/paper.yaml writes it out: courses, episodes, repeats, command and seed.
 methods: [vbcom, vision]                 # valid: vbcom, vision, blind, noisy (noisy needs --noisy CKPT)
-noises: [forward]                        # the noise that hides what lies ahead: Vision's worst case
+# forward hides what lies ahead; floating (the map 1 m up or down) costs Vision the most goals in Table I
+# (15.4 % at TL 1, 100 %). Each setting is its own batch on the same courses, so the forward rows are the
+# same with or without floating (the quick checks up to 2026-12-21, tenth session, ran forward only).
+noises: [forward, floating]
 levels: [0.0, 1.0]                       # noise levels in [0, 1]
