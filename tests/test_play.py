@@ -42,11 +42,22 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
 
 
 def test_alpha_ablation_rows(checkpoints, tmp_path):
-    play.main(_args(checkpoints, tmp_path, "--ablation", "alpha", "--levels", "1.0"))
-    table = (tmp_path / "table.md").read_text()
+    play.main(_args(checkpoints, tmp_path / "one", "--ablation", "alpha", "--levels", "1.0"))
+    table = (tmp_path / "one" / "table.md").read_text()
     for label in ("alpha = 2.0", "alpha = 0.5", "alpha = 0.1", "w/o G_th"):
         assert f"| {label} |" in table
-    assert (tmp_path / "figures" / "ablation_alpha.png").is_file()
+    assert (tmp_path / "one" / "figures" / "ablation_alpha.png").is_file()
+    assert "### Per noise level" not in table  # one level: the pooled row says it all
+    # two levels: each variant's goals per level, which the CSV's one-setting rows (one terrain, noise type
+    # and repeat per level here) give independently of the pooling
+    play.main(_args(checkpoints, tmp_path / "two", "--ablation", "alpha", "--levels", "0,1"))
+    table = (tmp_path / "two" / "table.md").read_text()
+    per_level = table.split("### Per noise level")[1]
+    rows = list(csv.DictReader(open(tmp_path / "two" / "results.csv")))
+    assert sorted({r["method"] for r in rows}) == sorted(["alpha = 2.0", "alpha = 0.5", "alpha = 0.1", "w/o G_th"])
+    for r in rows:
+        level = "0% noise" if r["level"] == "0.0" else "100% noise"
+        assert f"| {level} | {r['method']} | {float(r['goals_completed']):.2f} ± 0.00 |" in per_level
 
 
 def test_exported_composite_matches_on_a_real_rollout(checkpoints, tmp_path):
