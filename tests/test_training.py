@@ -12,7 +12,7 @@ import torch
 
 from vbcom.checkpoint import CheckpointMismatchError, load_checkpoint, load_policy
 from vbcom.config import compose, experiment_from_dict
-from vbcom.runner import VBComRunner
+from vbcom.runner import VBComRunner, eta_seconds
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -179,6 +179,14 @@ def test_final_checkpoint_on_an_interval_is_written_once(tmp_path, capsys):
     assert out.count("Learning iteration") == 1
     compact = [line for line in out.splitlines() if line.startswith("it ")]
     assert [line.split()[1] for line in compact] == ["1/4", "2/4", "3/4"] and all("ETA" in line for line in compact)
+
+
+def test_eta_ignores_one_long_iteration():
+    """A run paused mid-iteration (SIGSTOP during a benchmark) has one iteration of 80 min among 10 s ones;
+    the ETA follows the usual 10 s, not the mean (968 s/it here, which said "20 days" for a day's run)."""
+    assert eta_seconds([10.0, 10.0, 4800.0, 10.0, 10.0], 100) == pytest.approx(1000.0)
+    assert eta_seconds([12.0], 3) == pytest.approx(36.0)
+    assert eta_seconds([], 5) == 0.0
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ vbcom.ppo) and Perf/collection_time, Perf/learning_time, Perf/update_threads
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 import datetime
 import io
@@ -66,6 +67,15 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
     }
 
 
+ETA_WINDOW = 10  # iterations whose median time gives the console's ETA
+
+
+def eta_seconds(recent_times, remaining: int) -> float:
+    """Seconds left: the median of the recent iteration times x the iterations left. A median, not rsl-rl's
+    running mean, so one long iteration (a run paused with SIGSTOP for a benchmark) does not inflate it."""
+    return statistics.median(recent_times) * remaining if recent_times else 0.0
+
+
 class VBComRunner(OnPolicyRunner):
     """See module docstring. `resolved` is the experiment dict (sections run, train, policy, and env/robot)."""
 
@@ -86,6 +96,7 @@ class VBComRunner(OnPolicyRunner):
         self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)
         self._full_log = self.logger.log
         self.logger.log = self._log
+        self._iter_times: collections.deque = collections.deque(maxlen=ETA_WINDOW)
 
     def _log(self, *, it: int, start_it: int, total_it: int, **kw) -> None:
         """rsl-rl's Logger writes TensorBoard as before; the console gets one compact line per iteration
@@ -109,7 +120,8 @@ class VBComRunner(OnPolicyRunner):
         if full:
             print(block.getvalue(), end="", flush=True)
             return
-        eta = lg.tot_time / (done - start_it) * (total_it - done)
+        self._iter_times.append(kw["collect_time"] + kw["learn_time"])
+        eta = eta_seconds(self._iter_times, total_it - done)
         fields = [f"it {done}/{total_it}"]
         if len(lg.rewbuffer):
             fields += [f"reward {statistics.mean(lg.rewbuffer):.2f}", f"ep len {statistics.mean(lg.lenbuffer):.0f}"]
