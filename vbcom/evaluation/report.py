@@ -137,8 +137,9 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
         title = {"alpha": "Threshold", "period": "Return estimator"}.get(ablation, ablation)
         parts += [f"## Ablation: {ablation}", "", ablation_table(results, num_goals, title), ""]
         if len({r.level for r in results}) > 1:  # not in the paper's table: where each variant gains or loses
-            parts += ["### Per noise level (pooled over noise types and terrains)", "",
-                      table_one(results, num_goals), ""]
+            pooled = f"noise type: {noises[0]}; pooled over terrains" if len(noises) == 1 else \
+                "pooled over noise types and terrains"
+            parts += [f"### Per noise level ({pooled})", "", table_one(results, num_goals), ""]
     else:
         if len(noises) == 1:  # the pooled table IS the table of that noise type: print it once
             parts += [f"## Table I (noise type: {noises[0]}; pooled over terrains)", "", table_one(results, num_goals), ""]
