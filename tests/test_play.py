@@ -53,6 +53,7 @@ def test_alpha_ablation_rows(checkpoints, tmp_path):
     play.main(_args(checkpoints, tmp_path / "two", "--ablation", "alpha", "--levels", "0,1"))
     table = (tmp_path / "two" / "table.md").read_text()
     per_level = table.split("### Per noise level (noise type: forward; pooled over terrains)")[1]
+    per_level = per_level.split("## VB-Com switching")[0]  # not the switching table's rows below it
     rows = list(csv.DictReader(open(tmp_path / "two" / "results.csv")))
     assert sorted({r["method"] for r in rows}) == sorted(["alpha = 2.0", "alpha = 0.5", "alpha = 0.1", "w/o G_th"])
     for r in rows:

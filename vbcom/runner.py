@@ -112,6 +112,7 @@ class VBComRunner(OnPolicyRunner):
         if lg.writer is None:  # not the main process: rsl-rl prints nothing either
             return
         self._log_update_threads(it)
+        self._iter_times.append(kw["collect_time"] + kw["learn_time"])  # every iteration, full block or not
         if done % self.train_cfg.save_interval == 0 and self._saved_at != done:
             self._saved_at = done
             path = Path(lg.log_dir) / f"model_{done}.pt"
@@ -120,7 +121,6 @@ class VBComRunner(OnPolicyRunner):
         if full:
             print(block.getvalue(), end="", flush=True)
             return
-        self._iter_times.append(kw["collect_time"] + kw["learn_time"])
         eta = eta_seconds(self._iter_times, total_it - done)
         fields = [f"it {done}/{total_it}"]
         if len(lg.rewbuffer):

@@ -132,25 +132,22 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
     """table.md, results.json, results.csv in `out_dir`; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     noises = sorted({r.noise for r in results if r.noise != "none"})
+    pooled = f"noise type: {noises[0]}; pooled over terrains" if len(noises) == 1 else \
+        "pooled over noise types and terrains"
     parts = [header, ""]
     if ablation:
         title = {"alpha": "Threshold", "period": "Return estimator"}.get(ablation, ablation)
         parts += [f"## Ablation: {ablation}", "", ablation_table(results, num_goals, title), ""]
         if len({r.level for r in results}) > 1:  # not in the paper's table: where each variant gains or loses
-            pooled = f"noise type: {noises[0]}; pooled over terrains" if len(noises) == 1 else \
-                "pooled over noise types and terrains"
             parts += [f"### Per noise level ({pooled})", "", table_one(results, num_goals), ""]
     else:
-        if len(noises) == 1:  # the pooled table IS the table of that noise type: print it once
-            parts += [f"## Table I (noise type: {noises[0]}; pooled over terrains)", "", table_one(results, num_goals), ""]
-        else:
-            parts += ["## Table I (pooled over noise types and terrains)", "", table_one(results, num_goals), ""]
+        # one noise type: the pooled table IS the table of that noise type, printed once
+        parts += [f"## Table I ({pooled})", "", table_one(results, num_goals), ""]
+        if len(noises) > 1:
             for n in noises:
                 parts += [f"### Noise type: {n}", "", table_one(results, num_goals, noise=n), ""]
     switching = switching_table(results)
     if switching is not None:
-        pooled = f"noise type: {noises[0]}; pooled over terrains" if len(noises) == 1 else \
-            "pooled over noise types and terrains"
         parts += [f"## VB-Com switching ({pooled})", "",
                   "Not in the paper's tables: the share of steps acted by the vision policy, the switches per "
                   "episode, of the failed episodes the share whose last step the vision policy acted, and of "
