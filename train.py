@@ -21,6 +21,11 @@ policy does on flat ground; a vision run may start from a blind policy (`--polic
 runs/g1_blind/model_N.pt`): zero weights for the terrain latent (vbcom.vision_init), so it starts acting as
 the blind policy and learns what the heightmap adds. `--action-std` restarts the action noise
 of a resumed or initialised run (recorded in its checkpoints' meta; the model card lists the restarts).
+`--estimators-only 1,5,50,100,mc --init-from CKPT` trains no policy: fresh return estimators, one per
+variant (switch period T, or the Monte-Carlo target), on the rollouts of the frozen trained policy CKPT,
+on that policy's own configuration (its rewards and terrain; --set still applies), for the paper's
+return-estimator ablation (vbcom.estimator_variants); each save also writes <run dir>/variants/<slug>.pt
+for `play.py --ablation period`; `--resume` continues such a run (with the same --estimators-only).
 Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU, nccl with --device cuda); every
 process owns its own batch of --num-envs robots.
 """
@@ -86,6 +91,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--action-std", type=_positive_float, default=None, metavar="STD",
                    help="start this call's Gaussian action noise at STD (after --resume/--init-from, which keep the "
                         "learnt one; a new run starts at policy.init_noise_std)")
+    p.add_argument("--estimators-only", default=None, metavar="VARIANTS",
+                   help="train only return-estimator variants on a frozen policy (--init-from it), e.g. 1,5,50,100,mc: "
+                        "periods T and mc (Monte-Carlo over train.estimators.switch_period) or mcT")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override any resolved key, e.g. --set train.precision=bf16 (repeatable)")
     p.add_argument("--verbose", action="store_true", help="print rsl-rl's full block every iteration")
@@ -95,8 +103,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def resolve(args: argparse.Namespace) -> dict:
-    """The validated, resolved experiment dict of the command line."""
+def resolve(args: argparse.Namespace, base: dict | None = None) -> dict:
+    """The validated, resolved experiment dict of the command line: composed from cfg/, or, with `base` (a
+    checkpoint's configuration, --estimators-only), that configuration with the command line's settings."""
     from vbcom.config import compose, experiment_from_dict
 
     run = {k: v for k, v in {"num_envs": args.num_envs, "device": args.device, "seed": args.seed,
@@ -104,6 +113,8 @@ def resolve(args: argparse.Namespace) -> dict:
     overrides = list(args.overrides)
     if args.max_iterations is not None:
         overrides.append(f"train.max_iterations={args.max_iterations}")
+    if base is not None:
+        return _recompose(base, run, overrides, args)
     resolved = compose(args.robot, args.policy, args.terrain, run=run, overrides=overrides)
     try:
         experiment_from_dict(resolved, "configuration after --set")  # re-validate every section
@@ -117,6 +128,26 @@ def resolve(args: argparse.Namespace) -> dict:
                 raise ConfigError(f"{option}: {str(inner).removeprefix('configuration: ')}") from err
         raise
     return resolved
+
+
+def _recompose(base: dict, run: dict, overrides: list[str], args: argparse.Namespace) -> dict:
+    """`base` with the run settings and overrides, validated; an invalid result names the override."""
+    from vbcom.config import experiment_from_dict, recompose
+
+    for name, given in (("robot", args.robot), ("terrain", args.terrain)):
+        if base["run"][name] != given:
+            raise ValueError(f"--{name} {given}: the policy given to --estimators-only was trained with "
+                             f"--{name} {base['run'][name]}, and its estimators train on its own task")
+    run = {"run_dir": None, **run}  # never the source's own run folder
+    for k in range(len(overrides) + 1):  # the first override after which the dict is invalid
+        try:
+            experiment_from_dict(recompose(base, run, overrides[:k]), "configuration")
+        except ConfigError as err:
+            if k == 0:
+                raise ConfigError(f"the checkpoint's configuration: {err}") from None
+            option = f"--set {overrides[k - 1]}" if k - 1 < len(args.overrides) else f"--max-iterations {args.max_iterations}"
+            raise ConfigError(f"{option}: {str(err).removeprefix('configuration: ')}") from None
+    return recompose(base, run, overrides)
 
 
 def header(exp, run_dir: Path, resume: str | None, init_from: str | None = None) -> str:
@@ -136,15 +167,18 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     """Every check that needs no environment: configuration, device, run folder, resume checkpoint."""
     from vbcom.config import experiment_from_dict
 
-    resolved = resolve(args)
+    source = _estimators_source(args) if args.estimators_only is not None else None
+    resolved = resolve(args, source["config"] if source is not None else None)
     exp = experiment_from_dict(resolved)
+    args.variants = _variants(args, exp, source) if source is not None else None
     if exp.run.device.startswith("cuda"):
         import torch
 
         if not torch.cuda.is_available():
             raise ValueError(f"--device {exp.run.device}: CUDA is not available on this machine "
                              f"(torch {torch.__version__}); use --device cpu")
-    run_dir = Path(exp.run.run_dir or REPO_ROOT / "runs" / f"{exp.run.robot}_{exp.policy.type}_{time.strftime('%Y%m%d-%H%M%S')}")
+    kind = f"{exp.policy.type}_estimators" if source is not None else exp.policy.type
+    run_dir = Path(exp.run.run_dir or REPO_ROOT / "runs" / f"{exp.run.robot}_{kind}_{time.strftime('%Y%m%d-%H%M%S')}")
     check_creatable_dir(run_dir, "--run-dir")
     resume = None
     if args.resume and args.init_from:
@@ -154,13 +188,60 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     if given:
         from vbcom.checkpoint import check_init_source, check_kind, check_networks, load_checkpoint
 
-        ckpt = load_checkpoint(given)
+        from vbcom.estimator_variants import VARIANTS_KEY
+
+        ckpt = source if source is not None else load_checkpoint(given)
+        if args.resume and VARIANTS_KEY in ckpt and source is None:
+            raise ValueError(f"--resume {given}: a checkpoint of a --estimators-only run (it trained no policy); "
+                             f"continue it with --estimators-only {_variant_list(ckpt)}")
         # --resume: the same robot and policy type; --init-from: also a type with the same observations
         (check_kind if args.resume else check_init_source)(ckpt, exp.run.robot, exp.policy.type, given)
         check_networks(ckpt, resolved["policy"], given)
         resume = ckpt if args.resume else None
     resolved["run"]["run_dir"] = str(run_dir)
     return resolved, exp, run_dir, resume
+
+
+def _estimators_source(args: argparse.Namespace) -> dict:
+    """The checkpoint an --estimators-only run starts from (--init-from: a trained policy) or continues (--resume)."""
+    from vbcom.checkpoint import check_kind, load_checkpoint
+    from vbcom.estimator_variants import VARIANTS_KEY
+
+    if args.action_std is not None:
+        raise ValueError("--action-std with --estimators-only: the frozen policy acts with the action noise it learnt; "
+                         "drop --action-std")
+    given = args.init_from or args.resume
+    if given is None or (args.init_from and args.resume):
+        raise ValueError("--estimators-only needs one of --init-from CKPT (the trained policy whose return-estimator "
+                         "variants to train) or --resume CKPT (a checkpoint of such a run)")
+    ckpt = load_checkpoint(given)
+    check_kind(ckpt, args.robot, args.policy, given)  # the policy itself: same robot, same type
+    if args.init_from and VARIANTS_KEY in ckpt:
+        raise ValueError(f"--init-from {given}: a checkpoint of a --estimators-only run; --resume it, or --init-from "
+                         f"the trained policy it froze")
+    if args.resume and VARIANTS_KEY not in ckpt:
+        raise ValueError(f"--resume {given} --estimators-only: a policy-training checkpoint; start the variants' run "
+                         f"with --init-from {given}")
+    return ckpt
+
+
+def _variant_list(ckpt: dict) -> str:
+    from vbcom.estimator_variants import VARIANTS_KEY
+
+    return ",".join(str(p) if t == "td_lambda" else f"mc{p}" for t, p in ckpt[VARIANTS_KEY])
+
+
+def _variants(args: argparse.Namespace, exp, source: dict) -> list:
+    """The parsed --estimators-only list; a resumed run must name the variants it trained."""
+    from vbcom.estimator_variants import VARIANTS_KEY, EstimatorVariant, parse_variants
+
+    variants = parse_variants(args.estimators_only, exp.train.estimators.switch_period)
+    if args.resume:
+        stored = [EstimatorVariant(t, p) for t, p in source[VARIANTS_KEY]]
+        if stored != variants:
+            raise ValueError(f"--estimators-only {args.estimators_only}: {args.resume} trained "
+                             f"{_variant_list(source)}; resume it with --estimators-only {_variant_list(source)}")
+    return variants
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -192,8 +273,14 @@ def main(argv: list[str] | None = None) -> Path:
         env = ParkourEnv(exp.env, exp.robot, exp.run.num_envs, device=device, seed=seed)
         if info.is_main:
             print(f"simulation: {env.backend.describe()}; learning on {device}", flush=True)
-        runner = VBComRunner(env, resolved, log_dir=run_dir if info.is_main else None, device=device,
-                             verbose=args.verbose, full_log_every=args.full_log_every)
+        kwargs = dict(log_dir=run_dir if info.is_main else None, device=device, verbose=args.verbose,
+                      full_log_every=args.full_log_every)
+        if args.variants:
+            from vbcom.estimator_runner import EstimatorRunner
+
+            runner = EstimatorRunner(env, resolved, args.variants, **kwargs)
+        else:
+            runner = VBComRunner(env, resolved, **kwargs)
         if info.is_main:
             print(f"precision: {runner.precision[0]} ({runner.precision[1]}); update on "
                   f"{runner.alg.thread_chooser.describe()} ({openmp}), physics on {exp.env.sim.num_threads} thread(s)",
@@ -205,7 +292,12 @@ def main(argv: list[str] | None = None) -> Path:
             how = ("" if has_optimizers(resume) else " from a slim checkpoint (no optimiser state): fresh "
                    f"optimisers, learning rate {runner.alg.learning_rate:g}")
             print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
-        if args.init_from is not None:
+        if args.init_from is not None and args.variants:
+            src = runner.freeze_from(args.init_from)
+            print(f"return-estimator variants {', '.join(v.label for v in args.variants)} (fresh) on the rollouts of "
+                  f"{src['path']} ({src['iterations']} iterations), frozen: no policy, critic or velocity-estimator "
+                  f"update; variant files in {run_dir / 'variants'}", flush=True)
+        elif args.init_from is not None:
             src = runner.init_from(args.init_from)
             from vbcom.blind_init import fold_note
 

@@ -11,6 +11,7 @@ on every free choice.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -284,6 +285,21 @@ def compose(
         raise ConfigError(f"--set policy.type={chosen!r} contradicts the policy '{policy}'; choose the policy "
                           f"type with --policy (valid: {list(POLICY_TYPES)}), which also selects cfg/policy/<type>.yaml")
     return resolved
+
+
+def recompose(resolved: dict, run: dict | None = None, overrides: list[str] | tuple[str, ...] = (),
+              source: str = "the checkpoint's configuration") -> dict:
+    """A checkpoint's resolved dict with new run settings and `--set` overrides (not yet validated): a
+    run on a trained policy's own task (train.py --estimators-only), whatever cfg/ says today."""
+    out = copy.deepcopy(resolved)
+    missing = [k for k in SECTIONS if k not in out]
+    if missing:
+        raise ConfigError(f"{source} lacks the sections {missing}")
+    out["run"] = {**out["run"], **(run or {})}
+    for text in overrides:
+        path, value = parse_override(text)
+        out = apply_override(out, path, value, source=f"--set {text}")
+    return out
 
 
 def experiment_from_dict(resolved: dict, source: str = "<resolved configuration>") -> ExperimentCfg:

@@ -90,8 +90,7 @@ class VBComRunner(OnPolicyRunner):
         self._in_learn = False
         # (float32 | bf16, why): what `precision` (auto by default) resolved to on this machine
         self.precision = resolve_precision(self.train_cfg.precision, device)
-        super().__init__(env, rsl_rl_cfg(self.train_cfg, self.policy_cfg, device),
-                         str(log_dir) if log_dir is not None else None, device)
+        super().__init__(env, self._rsl_rl_cfg(device), str(log_dir) if log_dir is not None else None, device)
         self.obs_dims = ObsDims.from_obs(self.env.get_observations(), self.env.num_actions)
         self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)
         self._full_log = self.logger.log
@@ -116,7 +115,7 @@ class VBComRunner(OnPolicyRunner):
         if done % self.train_cfg.save_interval == 0 and self._saved_at != done:
             self._saved_at = done
             path = Path(lg.log_dir) / f"model_{done}.pt"
-            save_checkpoint(path, self.alg.save(), self.resolved, self.meta, done, self._infos())
+            self._write_checkpoint(path, done, self._infos())
             lg.save_model(str(path), done)
         if full:
             print(block.getvalue(), end="", flush=True)
@@ -200,8 +199,16 @@ class VBComRunner(OnPolicyRunner):
                 return  # rsl-rl's own interval save (index-based), or the end already saved
             path = path.with_name(f"model_{done}.pt")
             self._saved_at = done
-        save_checkpoint(path, self.alg.save(), self.resolved, self.meta, self.iterations_done, self._infos(infos))
+        self._write_checkpoint(path, self.iterations_done, self._infos(infos))
         self.logger.save_model(str(path), self.iterations_done)
+
+    def _rsl_rl_cfg(self, device: str) -> dict:
+        """The dict handed to rsl-rl's runner (a subclass may name another algorithm)."""
+        return rsl_rl_cfg(self.train_cfg, self.policy_cfg, device)
+
+    def _write_checkpoint(self, path: Path, iterations_done: int, infos: dict | None) -> None:
+        """Every checkpoint of the run, interval or final, is written here."""
+        save_checkpoint(path, self.alg.save(), self.resolved, self.meta, iterations_done, infos)
 
     def _infos(self, infos: dict | None = None) -> dict | None:
         """rsl-rl's `infos` of a checkpoint plus the env's learning progress (the command curriculum's

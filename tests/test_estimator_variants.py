@@ -1,0 +1,147 @@
+"""train.py --estimators-only: return-estimator variants on a frozen policy (vbcom.estimator_variants)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # train.py lives at the repository root
+
+import train  # noqa: E402
+from test_training import TINY  # noqa: E402
+from vbcom.checkpoint import load_checkpoint, load_policy  # noqa: E402
+from vbcom.estimator_variants import EstimatorVariant, parse_variants  # noqa: E402
+from vbcom.vbcom_policy import VBComPolicy, checkpoint_period  # noqa: E402
+
+STEPS, MINIBATCHES, EPOCHS = 4, 2, 2  # TINY's rollout length, minibatches and estimator epochs
+
+
+def _sets(overrides):
+    return [arg for o in overrides for arg in ("--set", o)]
+
+
+COMMON = ["--robot", "g1", "--terrain", "flat", "--num-envs", "8"]
+
+
+def test_variant_lists_parse_to_targets_and_periods():
+    variants = parse_variants("1, 5,50,100,mc", default_period=50)
+    assert [v.label for v in variants] == ["RE(1)", "RE(5)", "RE(50)", "RE(100)", "MC(50)"]
+    assert variants[-1] == EstimatorVariant("mc", 50) and variants[0] == EstimatorVariant("td_lambda", 1)
+    assert parse_variants("MC20,3", default_period=50) == [EstimatorVariant("mc", 20), EstimatorVariant("td_lambda", 3)]
+    assert [v.slug for v in parse_variants("5,mc", 7)] == ["re5", "mc7"]
+
+
+@pytest.mark.parametrize("text, message", [("0", "'0' is not a variant"), ("5,x", "'x' is not a variant"),
+                                           ("mc0", "'mc0' is not a variant"), ("5,,1", "an empty item"),
+                                           ("5,mc,5", "RE(5) given more than once"), ("", "an empty item")])
+def test_bad_variant_lists_are_named(text, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        parse_variants(text, 50)
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory):
+    """A vision and a blind policy trained 1 iteration (with observation normalisers), the vision one with
+    a calibrated guard in its meta as a shipped file has."""
+    out = tmp_path_factory.mktemp("src")
+    paths = {}
+    for policy in ("vision", "blind"):
+        paths[policy] = train.main([*COMMON, "--policy", policy, "--max-iterations", "1", "--run-dir",
+                                    str(out / policy), *_sets(TINY + ["policy.obs_normalization=true"])])
+    ckpt = torch.load(paths["vision"], weights_only=False)
+    ckpt["meta"]["guard"] = {"max_joint_speed": 12.5, "iteration": 1}
+    torch.save(ckpt, paths["vision"])
+    return paths
+
+
+def _adam_steps(state: dict) -> int:
+    return int(state["state"][0]["step"])
+
+
+def test_variants_train_on_the_frozen_policy_and_export_policy_checkpoints(sources, tmp_path, capsys):
+    run = tmp_path / "est"
+    last = train.main([*COMMON, "--policy", "vision", "--estimators-only", "1,5,mc3", "--init-from",
+                       str(sources["vision"]), "--max-iterations", "3", "--run-dir", str(run)])
+    out = capsys.readouterr().out
+    assert "return-estimator variants RE(1), RE(5), MC(3) (fresh)" in out
+    assert last == run / "model_3.pt"
+    src, ckpt = load_checkpoint(sources["vision"]), load_checkpoint(last)
+    # nothing of the policy moved: actor (with velocity estimator and normalisers) and critic exactly as loaded
+    for name in ("actor_state_dict", "critic_state_dict", "return_estimator_state_dict"):
+        assert src[name].keys() == ckpt[name].keys()
+        for key, value in src[name].items():
+            assert torch.equal(ckpt[name][key], value), (name, key)
+    # the source's own training options came with it (TINY's rollouts), not cfg/'s defaults
+    assert ckpt["config"]["train"]["num_steps_per_env"] == STEPS
+    # each variant learns once its first window [t, t + T] is complete: T = 1 and 3 from the first 4-step
+    # rollout, T = 5 from the second; every fit is EPOCHS x MINIBATCHES Adam steps
+    steps = [_adam_steps(s) for s in ckpt["variant_optimizer_state_dicts"]]
+    assert steps == [3 * EPOCHS * MINIBATCHES, 2 * EPOCHS * MINIBATCHES, 3 * EPOCHS * MINIBATCHES]
+    # one policy checkpoint per variant: the frozen policy, the variant's estimator and its T for the switch
+    for index, (slug, target, period) in enumerate([("re1", "td_lambda", 1), ("re5", "td_lambda", 5), ("mc3", "mc", 3)]):
+        path = run / "variants" / f"{slug}.pt"
+        loaded, raw = load_policy(path), load_checkpoint(path)
+        assert checkpoint_period(loaded) == period and loaded.cfg["train"]["estimators"]["return_target"] == target
+        assert loaded.iteration == 1 and loaded.policy_type == "vision"  # the policy's own training iterations
+        assert raw["meta"]["estimator_variant"]["estimator_iterations"] == 3
+        assert raw["meta"]["estimator_variant"]["source"] == str(sources["vision"])
+        for key, value in src["actor_state_dict"].items():
+            assert torch.equal(raw["actor_state_dict"][key], value)
+        for key, value in ckpt["variant_estimator_state_dicts"][index].items():
+            assert torch.equal(raw["return_estimator_state_dict"][key], value)
+        assert "optimizer_state_dict" not in raw
+    # the variants start fresh: their estimators are not the source's
+    first = next(iter(src["return_estimator_state_dict"]))
+    assert not torch.equal(ckpt["variant_estimator_state_dicts"][0][first], src["return_estimator_state_dict"][first])
+
+    # resume: the count continues and the variants keep their optimisers
+    again = train.main([*COMMON, "--policy", "vision", "--estimators-only", "1,5,mc3", "--resume", str(last),
+                        "--max-iterations", "1", "--run-dir", str(tmp_path / "est2")])
+    assert again == tmp_path / "est2" / "model_4.pt"
+    resumed = load_checkpoint(again)
+    # the carried windows are not saved: after a resume T = 5 waits for a second rollout again
+    assert [_adam_steps(s) for s in resumed["variant_optimizer_state_dicts"]] == [
+        s + EPOCHS * MINIBATCHES if i != 1 else s for i, s in enumerate(steps)]
+    assert resumed["meta"]["estimators_of"]["path"] == str(sources["vision"])
+
+
+def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(sources, tmp_path):
+    for policy in ("vision", "blind"):
+        train.main([*COMMON, "--policy", policy, "--estimators-only", "2,mc", "--init-from", str(sources[policy]),
+                    "--max-iterations", "1", "--run-dir", str(tmp_path / policy)])
+    pair = [tmp_path / p / "variants" / "re2.pt" for p in ("vision", "blind")]
+    composite = VBComPolicy.from_checkpoints(*pair)
+    assert composite.rule.period == 2 and composite.rule.max_joint_speed == pytest.approx(12.5)
+    mc = VBComPolicy.from_checkpoints(*[tmp_path / p / "variants" / "mc50.pt" for p in ("vision", "blind")])
+    assert mc.rule.period == 50  # mc without a period: the source's switch period
+
+
+@pytest.mark.parametrize("extra, message", [
+    ([], "--estimators-only needs one of --init-from CKPT"),
+    (["--init-from", "{vision}", "--action-std", "0.3"], "--action-std with --estimators-only"),
+    (["--init-from", "{blind}"], "policy_type 'blind', expected 'vision'"),
+    (["--init-from", "{vision}", "--terrain", "parkour"], "was trained with --terrain flat"),
+    (["--resume", "{vision}"], "a policy-training checkpoint; start the variants' run with --init-from"),
+])
+def test_bad_estimator_runs_are_refused_before_any_work(sources, tmp_path, extra, message):
+    args = [*COMMON, "--policy", "vision", "--estimators-only", "1,5", "--max-iterations", "1",
+            "--run-dir", str(tmp_path / "x")] + [a.format(**{k: str(v) for k, v in sources.items()}) for a in extra]
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        train.main(args)
+    assert not (tmp_path / "x").exists()
+
+
+def test_an_estimator_run_resumes_only_with_its_own_variants(sources, tmp_path):
+    last = train.main([*COMMON, "--policy", "blind", "--estimators-only", "1", "--init-from", str(sources["blind"]),
+                       "--max-iterations", "1", "--run-dir", str(tmp_path / "a")])
+    for extra, message in [(["--estimators-only", "1,5"], "trained 1; resume it with --estimators-only 1"),
+                           ([], "a checkpoint of a --estimators-only run"),
+                           (["--estimators-only", "1", "--init-from", str(last)], "--resume it, or --init-from")]:
+        args = [*COMMON, "--policy", "blind", "--max-iterations", "1", "--run-dir", str(tmp_path / "b"), *extra]
+        if "--init-from" not in extra:
+            args += ["--resume", str(last)]
+        with pytest.raises(ValueError, match=message):
+            train.main(args)
