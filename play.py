@@ -179,6 +179,18 @@ def method_specs(cfg, args) -> list:
     return [MethodSpec(kind, rule=_rule(args) if kind == "vbcom" else {}) for kind in cfg.methods]
 
 
+def estimator_runs(specs: list) -> dict:
+    """policy type -> run folder of the period ablation's variant files written by train.py --estimators-only
+    (<run>/variants/<slug>.pt), for the figure of their training losses; variants from elsewhere are skipped."""
+    runs = {}
+    for spec in specs:
+        for role, loaded in spec.checkpoints.items():
+            run = Path(loaded.path).resolve().parent.parent
+            if "estimator_variant" in (loaded.meta or {}) and any(run.glob("events.out.tfevents.*")):
+                runs.setdefault(loaded.policy_type, run)
+    return runs
+
+
 def _env_factory(shared: dict, specs: list, cfg, num_envs: int | None = None):
     """make_env() for the protocol: `num_envs` robots (default: one setting's episodes)."""
     import robots
@@ -349,6 +361,10 @@ def _main(argv=None) -> dict:
     if ablation:
         paths["fig_ablation"] = plots.plot_ablation(results, figs / f"ablation_{ablation}.png", num_goals,
                                                     f"ablation: {ablation}")
+        runs = estimator_runs(specs) if ablation == "period" else {}
+        fig = plots.plot_estimator_losses(runs, figs / "estimator_losses.png") if runs else None
+        if fig is not None:
+            paths["fig_estimator_losses"] = fig
     else:
         paths["fig_noise"] = plots.plot_noise_levels(results, figs / "noise_levels.png", num_goals)
         paths["fig_terrains"] = plots.plot_terrains(results, figs / "terrains.png", num_goals)

@@ -23,7 +23,10 @@ def _sets(overrides):
     return [arg for o in overrides for arg in ("--set", o)]
 
 
-COMMON = ["--robot", "g1", "--terrain", "flat", "--num-envs", "8"]
+COMMON = ["--robot", "g1", "--terrain", "parkour", "--num-envs", "8"]
+# TINY's learning settings on a small parkour terrain with every course type, so that play.py can evaluate
+SMALL_PARKOUR = ["env.terrain.num_rows=2", "env.terrain.num_cols=4", "env.terrain.max_init_level=1",
+                 "env.terrain.terrain_proportions={gap: 0.25, hurdle: 0.25, obstacle: 0.25, flat: 0.25}"]
 
 
 def test_variant_lists_parse_to_targets_and_periods():
@@ -50,7 +53,7 @@ def sources(tmp_path_factory):
     paths = {}
     for policy in ("vision", "blind"):
         paths[policy] = train.main([*COMMON, "--policy", policy, "--max-iterations", "1", "--run-dir",
-                                    str(out / policy), *_sets(TINY + ["policy.obs_normalization=true"])])
+                                    str(out / policy), *_sets(TINY + SMALL_PARKOUR + ["policy.obs_normalization=true"])])
     ckpt = torch.load(paths["vision"], weights_only=False)
     ckpt["meta"]["guard"] = {"max_joint_speed": 12.5, "iteration": 1}
     torch.save(ckpt, paths["vision"])
@@ -117,13 +120,24 @@ def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(so
     assert composite.rule.period == 2 and composite.rule.max_joint_speed == pytest.approx(12.5)
     mc = VBComPolicy.from_checkpoints(*[tmp_path / p / "variants" / "mc50.pt" for p in ("vision", "blind")])
     assert mc.rule.period == 50  # mc without a period: the source's switch period
+    # the period ablation evaluates the variant files and plots the losses their runs logged
+    import play
+    from tiny_checkpoint import play_args
+
+    out = tmp_path / "ablation"
+    play.main(play_args(sources, out, "--ablation", "period", "--levels", "1.0", "--variant", "RE(2)={},{}".format(*pair),
+                        "--variant", "MC(50)={},{}".format(*[tmp_path / p / "variants" / "mc50.pt" for p in ("vision", "blind")])))
+    table = (out / "table.md").read_text()
+    assert "| RE(2) |" in table and "| MC(50) |" in table
+    assert (out / "figures" / "estimator_losses.png").stat().st_size > 10_000
+    assert play.estimator_runs([]) == {}
 
 
 @pytest.mark.parametrize("extra, message", [
     ([], "--estimators-only needs one of --init-from CKPT"),
     (["--init-from", "{vision}", "--action-std", "0.3"], "--action-std with --estimators-only"),
     (["--init-from", "{blind}"], "policy_type 'blind', expected 'vision'"),
-    (["--init-from", "{vision}", "--terrain", "parkour"], "was trained with --terrain flat"),
+    (["--init-from", "{vision}", "--terrain", "flat"], "was trained with --terrain parkour"),
     (["--resume", "{vision}"], "a policy-training checkpoint; start the variants' run with --init-from"),
 ])
 def test_bad_estimator_runs_are_refused_before_any_work(sources, tmp_path, extra, message):

@@ -258,6 +258,41 @@ def plot_training_curves(log_dirs: dict[str, Path], path: Path,
     return _save(fig, path)
 
 
+ESTIMATOR_LOSS_PREFIX = "Loss/return_estimator_"  # train.py --estimators-only: one per variant, and _source
+
+
+def plot_estimator_losses(log_dirs: dict[str, Path], path: Path, window: int = 10) -> Optional[Path]:
+    """One panel per --estimators-only run (label -> run folder): each variant's return-estimator loss
+    (running mean over `window` iterations) against iteration, and, dashed, the loss of the estimator
+    trained with the policy on its own target (the yardstick). None when no run has such scalars."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    panels = {}
+    for label, log_dir in log_dirs.items():
+        acc = EventAccumulator(str(log_dir), size_guidance={"scalars": 0})
+        acc.Reload()
+        names = sorted(n for n in acc.Tags().get("scalars", []) if n.startswith(ESTIMATOR_LOSS_PREFIX))
+        if names:
+            panels[label] = {n.removeprefix(ESTIMATOR_LOSS_PREFIX): [(e.step, e.value) for e in acc.Scalars(n)]
+                             for n in names}
+    if not panels:
+        return None
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False)
+    for ax, (label, series) in zip(axes[0], panels.items()):
+        for name, points in series.items():
+            steps, values = zip(*points)
+            smooth = np.convolve(values, np.ones(window) / window, mode="valid") if len(values) >= window else values
+            text = "trained with the policy (its own target)" if name == "source" else f"{name[:2].upper()}({name[2:]})"
+            ax.plot(steps[len(steps) - len(smooth):], smooth, label=text, linestyle="--" if name == "source" else "-",
+                    color="black" if name == "source" else None)
+        ax.set_yscale("log")
+        ax.set_xlabel("iteration of the estimator run")
+        ax.set_ylabel(f"return estimator loss (MSE, mean of {window} iterations)")
+        ax.set_title(f"{label}: fresh estimators on the frozen policy's rollouts", fontsize=9)
+        ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
 def plot_return_accuracy(results: list[dict], path: Path) -> Path:
     """Bars per terrain: each policy's (and map's) mean estimated return beside the mean return it realised."""
     from vbcom.evaluation.return_accuracy import map_label, stat_groups
