@@ -152,3 +152,42 @@ def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the
     assert out["active"].tolist() == [[True, True], [True, False], [True, False]]
     assert out["reward"][:, 1].tolist() == [1, 0, 0] and not out["collision"][1:, 1].any()
     assert out["failed"].tolist() == [False, True]
+
+
+@pytest.mark.parametrize("batch", ["terrains_repeats", "setting"])
+def test_the_clean_setting_runs_once_for_every_noise_type_and_equals_its_own_run(checkpoints, batch):
+    """At 0 % every noise leaves the map as it is: one run stands for the 0 % rows of all noise types, in the
+    protocol's order, and equals what each noise type's own 0 % run gives."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation import runner
+    from vbcom.evaluation.methods import MethodSpec
+    from vbcom.evaluation.protocol import EvalCfg
+
+    def evaluate(noises, levels):
+        cfg = EvalCfg(batch=batch, methods=["vbcom"], noises=noises, levels=levels, terrains=["gap"], repeats=1,
+                      episodes=2, max_episode_s=0.3)
+        vision, env = _eval_env(checkpoints, cfg, runner.batch_size(cfg))
+        shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
+        calls = []
+        real = runner.run_setting
+
+        def spy(env_, method, cfg_, terrain, noise, level, seed):
+            calls.append((noise, level))
+            return real(env_, method, cfg_, terrain, noise, level, seed)
+
+        runner.run_setting = spy
+        try:
+            return runner.evaluate(cfg, [MethodSpec("vbcom")], shared, lambda: env, progress=False), calls
+        finally:
+            runner.run_setting = real
+
+    results, calls = evaluate(["gaussian", "floating", "zero"], [0.0, 1.0])
+    assert calls == [("gaussian", 0.0), ("gaussian", 1.0), ("floating", 1.0), ("zero", 1.0)]  # 4 runs, not 6
+    assert [(r.noise, r.level) for r in results] == [("gaussian", 0.0), ("gaussian", 1.0), ("floating", 0.0),
+                                                     ("floating", 1.0), ("zero", 0.0), ("zero", 1.0)]
+    for noise in ("floating", "zero"):
+        (alone,), own_calls = evaluate([noise], [0.0])
+        assert own_calls == [(noise, 0.0)]  # really run under that noise type's name
+        shared_row = next(r for r in results if (r.noise, r.level) == (noise, 0.0))
+        for key, value in alone.arrays.items():
+            np.testing.assert_array_equal(shared_row.arrays[key], value, err_msg=f"{noise}: {key}")

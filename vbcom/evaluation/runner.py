@@ -10,6 +10,11 @@ one batch of episodes x terrains x repeats robots and splits the record into one
 repeat); "setting" runs one batch of `episodes` robots per setting (repeat r with seed * 1000 + r). The
 batched layout steps the physics of 9 settings at once instead of paying the per-step Python cost 9 times
 (bench/eval_throughput.py measures both).
+
+At noise level 0 every noise of the registry leaves the map unchanged (envs.perception.noises, tested per
+noise), so the 0 % settings of all noise types are one run, that of the protocol's first noise type, whose
+result is reported under each noise type's name: the tables and their pooling stay as they were (the
+paper's protocol ran that one clean setting five times, 4 of its 20 settings per method).
 """
 from __future__ import annotations
 
@@ -175,24 +180,52 @@ def evaluate(cfg: EvalCfg, specs: list[MethodSpec], shared: dict, make_env: Call
         raise ValueError(f"the evaluation env has {env.num_envs} robots, the protocol's batch {batch_size(cfg)} "
                          f"(batch {cfg.batch!r}: vbcom.evaluation.runner.batch_size)")
     methods = [(spec, build_method(spec, shared, env.num_envs)) for spec in specs]
-    results = []
     if cfg.batch == "setting":
-        jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
-        for spec, method, (terrain, noise, level, repeat) in tqdm(jobs, desc="evaluation", disable=not progress):
+        def run(spec, method, setting):
+            terrain, noise, level, repeat = setting
             rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
                               level if level is not None else 0.0, seed=cfg.seed * 1000 + repeat)
-            results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, rec.arrays(),
-                                         rec.trace()))
-        return results
+            return rec.arrays(), rec.trace()
+
+        jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
+        done = _run_once(jobs, lambda s: (s[0], *clean_setting(cfg, s[1], s[2]), s[3]), run, progress)
+        return [SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, *done[id(spec), key])
+                for spec, _, (terrain, noise, level, repeat), key in done["order"]]
+
     groups, per_robot = batch_terrains(cfg)
-    jobs = [(spec, m, n, lv) for spec, m in methods
-            for n, lv in dict.fromkeys((n, lv) for _, n, lv, _ in settings_of(cfg, spec, m.uses_heightmap))]
-    for spec, method, noise, level in tqdm(jobs, desc="evaluation", disable=not progress):
+
+    def run_batch(spec, method, setting):
+        noise, level = setting
         rec = run_setting(env, method, cfg, per_robot, noise if noise != "none" else "gaussian",
                           level if level is not None else 0.0, seed=cfg.seed * 1000)
-        arrays, trace = rec.arrays(), rec.trace()
+        return rec.arrays(), rec.trace()
+
+    jobs = [(spec, m, nl) for spec, m in methods
+            for nl in dict.fromkeys((n, lv) for _, n, lv, _ in settings_of(cfg, spec, m.uses_heightmap))]
+    done = _run_once(jobs, lambda s: clean_setting(cfg, *s), run_batch, progress)
+    results = []
+    for spec, _, (noise, level), key in done["order"]:
+        arrays, trace = done[id(spec), key]
         for g, (terrain, repeat) in enumerate(groups):
             block = slice(g * cfg.episodes, (g + 1) * cfg.episodes)
             results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat,
                                          _columns(arrays, block), _columns(trace, block)))
     return results
+
+
+def clean_setting(cfg: EvalCfg, noise: str, level: Optional[float]) -> tuple[str, Optional[float]]:
+    """The (noise, level) whose run stands for this one: at level 0 that of the protocol's first noise type
+    (every noise leaves the map unchanged at 0 %: module docstring); otherwise itself."""
+    return (cfg.noises[0], 0.0) if level == 0.0 and noise != "none" else (noise, level)
+
+
+def _run_once(jobs: list, key_of: Callable, run: Callable, progress: bool) -> dict:
+    """Run each distinct (method, key_of(setting)) of `jobs` once, in the jobs' order; returns
+    {(id(spec), key): run's result} and "order": every job with its key, for the results in protocol order."""
+    done: dict = {"order": [(spec, m, s, key_of(s)) for spec, m, s in jobs]}
+    unique: dict = {}
+    for spec, m, s, key in done["order"]:
+        unique.setdefault((id(spec), key), (spec, m, s))  # the first occurrence runs: the first noise type's
+    for (ident, key), (spec, method, setting) in tqdm(unique.items(), desc="evaluation", disable=not progress):
+        done[ident, key] = run(spec, method, setting)
+    return done
