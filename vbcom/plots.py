@@ -289,7 +289,7 @@ def plot_estimator_losses(log_dirs: dict[str, Path], path: Path, window: int = 1
         ax.set_xlabel("iteration of the estimator run")
         ax.set_ylabel(f"return estimator loss (MSE, mean of {window} iterations)")
         ax.set_title(f"{label}: fresh estimators on the frozen policy's rollouts", fontsize=9)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, ncol=2, loc="upper right", framealpha=0.9)
     return _save(fig, path)
 
 
