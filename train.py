@@ -139,6 +139,7 @@ def _recompose(base: dict, run: dict, overrides: list[str], args: argparse.Names
             raise ValueError(f"--{name} {given}: the policy given to --estimators-only was trained with "
                              f"--{name} {base['run'][name]}, and its estimators train on its own task")
     run = {"run_dir": None, **run}  # never the source's own run folder
+    resolved = recompose(base, run, overrides)  # an unknown key: the error names its --set already
     for k in range(len(overrides) + 1):  # the first override after which the dict is invalid
         try:
             experiment_from_dict(recompose(base, run, overrides[:k]), "configuration")
@@ -147,7 +148,7 @@ def _recompose(base: dict, run: dict, overrides: list[str], args: argparse.Names
                 raise ConfigError(f"the checkpoint's configuration: {err}") from None
             option = f"--set {overrides[k - 1]}" if k - 1 < len(args.overrides) else f"--max-iterations {args.max_iterations}"
             raise ConfigError(f"{option}: {str(err).removeprefix('configuration: ')}") from None
-    return recompose(base, run, overrides)
+    return resolved
 
 
 def header(exp, run_dir: Path, resume: str | None, init_from: str | None = None) -> str:

@@ -140,7 +140,7 @@ def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(so
     (["--init-from", "{vision}", "--terrain", "flat"], "was trained with --terrain parkour"),
     (["--resume", "{vision}"], "a policy-training checkpoint; start the variants' run with --init-from"),
     (["--init-from", "{vision}", "--set", "train.estimators.lam=2"], "--set train.estimators.lam=2: "),
-    (["--init-from", "{vision}", "--set", "train.nonsense=1"], "--set train.nonsense=1"),
+    (["--init-from", "{vision}", "--set", "train.nonsense=1"], "^--set train.nonsense=1: unknown key 'train.nonsense'"),
 ])
 def test_bad_estimator_runs_are_refused_before_any_work(sources, tmp_path, extra, message):
     args = [*COMMON, "--policy", "vision", "--estimators-only", "1,5", "--max-iterations", "1",
