@@ -103,13 +103,16 @@ class EstimatorOnlyPPO(VBComPPO):
         work = sum(w.ready for w in self.variant_windows)
         history = self.storage.observations[HISTORY].flatten(0, 1)
         losses: dict[str, float] = {}
+        autocast = self.estimator_autocast()
+        mirror = None if self.estimator_mirror is None else self.estimator_mirror.return_batch
         with self.thread_chooser.update(work):
             for variant, estimator, optimizer, window in zip(self.variants, self.variant_estimators,
                                                              self.variant_optimizers, self.variant_windows):
                 rows, targets = window.batch()
                 if window.ready * rows.shape[1] >= self.num_mini_batches:  # at least a row per minibatch
-                    losses[f"return_estimator_{variant.slug}"] = self._fit_estimator(
-                        estimator, optimizer, rows.flatten(0, 1), targets.flatten(0, 1).detach())
+                    losses[f"return_estimator_{variant.slug}"] = self.fit_epochs(
+                        estimator.forward_fp32_head, optimizer, list(estimator.parameters()), mirror,
+                        rows.flatten(0, 1), targets.flatten(0, 1).detach(), autocast)
                 estimator.update_normalization(history)
             source = self.source_loss()
             if source is not None:
@@ -125,23 +128,6 @@ class EstimatorOnlyPPO(VBComPPO):
         with torch.no_grad():
             estimate = self.return_estimator(rows.flatten(0, 1))
         return float((estimate.float() - targets.flatten(0, 1)).pow(2).mean())
-
-    def _fit_estimator(self, estimator, optimizer, rows: torch.Tensor, targets: torch.Tensor) -> float:
-        """train.estimators' epochs over (rows, targets) in PPO's number of minibatches; the mean loss."""
-        size = rows.shape[0] // self.num_mini_batches
-        autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
-                                  enabled=self.use_mixed_precision)
-        mirror = None if self.estimator_mirror is None else self.estimator_mirror.return_batch
-        params = list(estimator.parameters())
-        total, count = 0.0, 0
-        for _ in range(self.estimator_epochs):
-            order = torch.randperm(self.num_mini_batches * size, device=self.device)
-            for i in range(self.num_mini_batches):
-                idx = order[i * size: (i + 1) * size]
-                total += self._fit_minibatch(estimator.forward_fp32_head, optimizer, params, mirror,
-                                             rows.index_select(0, idx), targets.index_select(0, idx), autocast)
-                count += 1
-        return total / count
 
     def train_mode(self) -> None:
         super().train_mode()

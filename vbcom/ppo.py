@@ -213,38 +213,37 @@ class VBComPPO(PPO):
         """Losses: the velocity estimator's always; the return estimator's only when it had steps to learn."""
         st = self.storage
         history = st.observations[HISTORY].flatten(0, 1)
-        velocity_targets = self.velocity_targets.flatten(0, 1)
         return_history, return_targets = self.return_batch()
-        minibatch = history.shape[0] // self.num_mini_batches
-        return_minibatch = return_history.shape[0] // self.num_mini_batches
-        autocast = torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16,
-                                  enabled=self.use_mixed_precision)
+        autocast = self.estimator_autocast()
         mirror = self.estimator_mirror
-        velocity_mirror = None if mirror is None else mirror.velocity_batch
-        return_mirror = None if mirror is None else mirror.return_batch
-        velocity_sum, return_sum, count = 0.0, 0.0, 0
-        for _ in range(self.estimator_epochs):
-            order = torch.randperm(self.num_mini_batches * minibatch, device=self.device)
-            return_order = torch.randperm(self.num_mini_batches * return_minibatch, device=self.device)
-            for i in range(self.num_mini_batches):
-                idx = order[i * minibatch : (i + 1) * minibatch]
-                velocity_sum += self._fit_minibatch(self.actor.estimate_velocity, self.velocity_optimizer,
-                                                    self.actor.velocity_parameters(), velocity_mirror,
-                                                    history.index_select(0, idx),
-                                                    velocity_targets.index_select(0, idx), autocast)
-                count += 1
-                if return_minibatch:
-                    ridx = return_order[i * return_minibatch : (i + 1) * return_minibatch]
-                    return_sum += self._fit_minibatch(self.return_estimator.forward_fp32_head, self.return_optimizer,
-                                                      list(self.return_estimator.parameters()), return_mirror,
-                                                      return_history.index_select(0, ridx),
-                                                      return_targets.index_select(0, ridx), autocast)
+        losses = {"velocity_estimator": self.fit_epochs(
+            self.actor.estimate_velocity, self.velocity_optimizer, self.actor.velocity_parameters(),
+            None if mirror is None else mirror.velocity_batch, history, self.velocity_targets.flatten(0, 1), autocast)}
+        if return_history.shape[0] >= self.num_mini_batches:  # at least one row per minibatch
+            losses["return_estimator"] = self.fit_epochs(
+                self.return_estimator.forward_fp32_head, self.return_optimizer, list(self.return_estimator.parameters()),
+                None if mirror is None else mirror.return_batch, return_history, return_targets, autocast)
         self.actor.core.velocity_estimator.update_normalization(history)
         self.return_estimator.update_normalization(history)
-        losses = {"velocity_estimator": velocity_sum / count}
-        if return_minibatch:
-            losses["return_estimator"] = return_sum / count
         return losses
+
+    def estimator_autocast(self):
+        """bf16 autocast for the estimator updates where the precision chose bf16, a no-op context otherwise."""
+        return torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16, enabled=self.use_mixed_precision)
+
+    def fit_epochs(self, forward, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], mirror,
+                   rows: torch.Tensor, targets: torch.Tensor, autocast) -> float:
+        """`estimator_epochs` passes over (rows, targets) in PPO's number of minibatches (each shuffled anew), one
+        mean-squared-error step per minibatch; the mean loss over all of them."""
+        size = rows.shape[0] // self.num_mini_batches
+        total = 0.0
+        for _ in range(self.estimator_epochs):
+            order = torch.randperm(self.num_mini_batches * size, device=self.device)
+            for i in range(self.num_mini_batches):
+                idx = order[i * size: (i + 1) * size]
+                total += self._fit_minibatch(forward, optimizer, params, mirror, rows.index_select(0, idx),
+                                             targets.index_select(0, idx), autocast)
+        return total / (self.estimator_epochs * self.num_mini_batches)
 
     def _fit_minibatch(self, forward, optimizer: torch.optim.Optimizer, params: list[nn.Parameter], mirror,
                        batch: torch.Tensor, target: torch.Tensor, autocast) -> float:
