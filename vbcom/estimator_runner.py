@@ -47,15 +47,12 @@ class EstimatorRunner(VBComRunner):
                                   **({"guard": ckpt["meta"]["guard"]} if ckpt["meta"].get("guard") else {})}
         return self.meta[SOURCE_META]
 
-    def load(self, path: str | Path, load_cfg: dict | None = None, strict: bool = True,
-             map_location: str | None = None) -> dict | None:
-        infos = super().load(path, load_cfg, strict, map_location)
-        source = load_checkpoint(path, map_location="cpu")["meta"].get(SOURCE_META)
-        if source is None:
+    def _restore_meta(self, meta: dict, path: str | Path) -> None:
+        super()._restore_meta(meta, path)
+        if meta.get(SOURCE_META) is None:
             raise ValueError(f"{path} is not a checkpoint of a train.py --estimators-only run (its meta names no "
                              f"frozen policy); start one with --init-from a trained policy")
-        self.meta[SOURCE_META] = source
-        return infos
+        self.meta[SOURCE_META] = meta[SOURCE_META]
 
     def _write_checkpoint(self, path: Path, iterations_done: int, infos: dict | None) -> None:
         saved = self.alg.save()

@@ -235,14 +235,18 @@ class VBComRunner(OnPolicyRunner):
         if slim:  # fresh Adam moments, but the schedule's step size carries on
             self._carry_learning_rate(ckpt)
         self._restore_env_curriculum(ckpt)
-        if ckpt["meta"].get("init_from"):
-            self.meta["init_from"] = ckpt["meta"]["init_from"]
-        if ckpt["meta"].get("action_std_resets"):  # this run's earlier --action-std restarts (not a source's)
-            self.meta["action_std_resets"] = [dict(r) for r in ckpt["meta"]["action_std_resets"]]
-        carried = ckpt["meta"].get("card") or ckpt["meta"].get("resumed_card")
+        self._restore_meta(ckpt["meta"], path)
+        return ckpt.get("infos")
+
+    def _restore_meta(self, meta: dict, path: str | Path) -> None:
+        """What a resumed run carries on from its checkpoint's meta (see `load`)."""
+        if meta.get("init_from"):
+            self.meta["init_from"] = meta["init_from"]
+        if meta.get("action_std_resets"):  # this run's earlier --action-std restarts (not a source's)
+            self.meta["action_std_resets"] = [dict(r) for r in meta["action_std_resets"]]
+        carried = meta.get("card") or meta.get("resumed_card")
         if carried:  # a shipped file's card, or the one a resumed run carries: vbcom.card_lineage
             self.meta["resumed_card"] = carried
-        return ckpt.get("infos")
 
     def _restore_env_curriculum(self, ckpt: dict) -> None:
         """The env's learning progress saved with `ckpt` (the command curriculum's progress, the robots'
