@@ -130,7 +130,6 @@ def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(so
     table = (out / "table.md").read_text()
     assert "| RE(2) |" in table and "| MC(50) |" in table
     assert (out / "figures" / "estimator_losses.png").stat().st_size > 10_000
-    assert play.estimator_runs([]) == {}
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -267,6 +267,8 @@ def plot_estimator_losses(log_dirs: dict[str, Path], path: Path, window: int = 1
     trained with the policy on its own target (the yardstick). None when no run has such scalars."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+    from vbcom.model_card import running_mean
+
     panels = {}
     for label, log_dir in log_dirs.items():
         acc = EventAccumulator(str(log_dir), size_guidance={"scalars": 0})
@@ -281,13 +283,12 @@ def plot_estimator_losses(log_dirs: dict[str, Path], path: Path, window: int = 1
     for ax, (label, series) in zip(axes[0], panels.items()):
         for name, points in series.items():
             steps, values = zip(*points)
-            smooth = np.convolve(values, np.ones(window) / window, mode="valid") if len(values) >= window else values
             text = "trained with the policy (its own target)" if name == "source" else f"{name[:2].upper()}({name[2:]})"
-            ax.plot(steps[len(steps) - len(smooth):], smooth, label=text, linestyle="--" if name == "source" else "-",
+            ax.plot(steps, running_mean(list(values), window), label=text, linestyle="--" if name == "source" else "-",
                     color="black" if name == "source" else None)
         ax.set_yscale("log")
         ax.set_xlabel("iteration of the estimator run")
-        ax.set_ylabel(f"return estimator loss (MSE, mean of {window} iterations)")
+        ax.set_ylabel(f"return estimator loss (MSE, mean of up to {window} iterations)")
         ax.set_title(f"{label}: fresh estimators on the frozen policy's rollouts", fontsize=9)
         ax.legend(fontsize=7, ncol=2, loc="upper right", framealpha=0.9)
     return _save(fig, path)
