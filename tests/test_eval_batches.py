@@ -19,6 +19,21 @@ def _eval_env(checkpoints, cfg, num_envs):
     return vision, ParkourEnv(eval_env_cfg(vision.cfg, cfg), robots.load("g1"), num_envs=num_envs, seed=0)
 
 
+def spy_on_runs(monkeypatch, on_run):
+    """Replace runner.run_setting (for this test) by one that calls on_run(env, terrain, noise, level, seed,
+    recorder) after each real run."""
+    from vbcom.evaluation import runner
+
+    real = runner.run_setting
+
+    def spy(env_, method, cfg_, terrain, noise, level, seed):
+        rec = real(env_, method, cfg_, terrain, noise, level, seed)
+        on_run(env_, terrain, noise, level, seed, rec)
+        return rec
+
+    monkeypatch.setattr(runner, "run_setting", spy)
+
+
 def test_set_eval_mode_with_one_type_per_robot_puts_each_on_its_own_type(checkpoints):
     from vbcom.evaluation.protocol import EvalCfg
 
@@ -34,7 +49,7 @@ def test_set_eval_mode_with_one_type_per_robot_puts_each_on_its_own_type(checkpo
         env.set_eval_mode(terrain_type=wanted[:5] + ["stairs"])
 
 
-def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_robots(checkpoints):
+def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_robots(checkpoints, monkeypatch):
     """terrains x repeats of one (method, noise, level) in one batch: every robot's episode lands in exactly
     one result, the block of (terrain, repeat) ran on that terrain, and the split equals the whole record."""
     from vbcom.evaluation import runner
@@ -49,20 +64,14 @@ def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_r
 
     shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
     records = []
-    real = runner.run_setting
 
-    def spy(env_, method, cfg_, terrain, noise, level, seed):
-        rec = real(env_, method, cfg_, terrain, noise, level, seed)
+    def on_run(env_, terrain, noise, level, seed, rec):
         records.append((terrain, noise, level, seed, rec.arrays()))
         rows, cols = env_.eval_tiles
         assert [env_.terrain.col_types[c] for c in cols.tolist()] == terrain  # every robot on its own type
-        return rec
 
-    runner.run_setting = spy
-    try:
-        results = runner.evaluate(cfg, [MethodSpec("vision"), MethodSpec("blind")], shared, lambda: env, progress=False)
-    finally:
-        runner.run_setting = real
+    spy_on_runs(monkeypatch, on_run)
+    results = runner.evaluate(cfg, [MethodSpec("vision"), MethodSpec("blind")], shared, lambda: env, progress=False)
     # vision: 2 levels x (2 terrains x 2 repeats); blind (no heightmap): once, noise 'none'
     assert len(records) == 3 and all(seed == 0 for *_, seed, _ in records)
     assert records[0][0] == ["gap"] * 6 + ["hurdle"] * 6
@@ -81,7 +90,7 @@ def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_r
         runner.evaluate(cfg, [MethodSpec("vision")], shared, lambda: _eval_env(checkpoints, cfg, 3)[1], progress=False)
 
 
-def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
+def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints, monkeypatch):
     from vbcom.evaluation import runner
     from vbcom.evaluation.methods import MethodSpec
     from vbcom.evaluation.protocol import EvalCfg
@@ -95,17 +104,8 @@ def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints):
                   repeats=2, episodes=2, max_episode_s=0.3)
     vision, env = _eval_env(checkpoints, cfg, 2)
     seeds = []
-    real = runner.run_setting
-
-    def spy(env_, method, cfg_, terrain, noise, level, seed):
-        seeds.append((terrain, seed))
-        return real(env_, method, cfg_, terrain, noise, level, seed)
-
-    runner.run_setting = spy
-    try:
-        results = runner.evaluate(cfg, [MethodSpec("vision")], {"vision": vision}, lambda: env, progress=False)
-    finally:
-        runner.run_setting = real
+    spy_on_runs(monkeypatch, lambda env_, terrain, noise, level, seed, rec: seeds.append((terrain, seed)))
+    results = runner.evaluate(cfg, [MethodSpec("vision")], {"vision": vision}, lambda: env, progress=False)
     assert seeds == [("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)]  # repeat r: seed * 1000 + r
     assert [(r.terrain, r.repeat, r.arrays["reward"].shape[1]) for r in results] == [
         ("gap", 0, 2), ("gap", 1, 2), ("hurdle", 0, 2), ("hurdle", 1, 2)]
@@ -155,7 +155,7 @@ def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the
 
 
 @pytest.mark.parametrize("batch", ["terrains_repeats", "setting"])
-def test_the_clean_setting_runs_once_for_every_noise_type_and_equals_its_own_run(checkpoints, batch):
+def test_the_clean_setting_runs_once_for_every_noise_type_and_equals_its_own_run(checkpoints, batch, monkeypatch):
     """At 0 % every noise leaves the map as it is: one run stands for the 0 % rows of all noise types, in the
     protocol's order, and equals what each noise type's own 0 % run gives."""
     from vbcom.checkpoint import load_policy
@@ -168,18 +168,11 @@ def test_the_clean_setting_runs_once_for_every_noise_type_and_equals_its_own_run
                       episodes=2, max_episode_s=0.3)
         vision, env = _eval_env(checkpoints, cfg, runner.batch_size(cfg))
         shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
-        calls = []
-        real = runner.run_setting
+        del calls[:]
+        return runner.evaluate(cfg, [MethodSpec("vbcom")], shared, lambda: env, progress=False), list(calls)
 
-        def spy(env_, method, cfg_, terrain, noise, level, seed):
-            calls.append((noise, level))
-            return real(env_, method, cfg_, terrain, noise, level, seed)
-
-        runner.run_setting = spy
-        try:
-            return runner.evaluate(cfg, [MethodSpec("vbcom")], shared, lambda: env, progress=False), calls
-        finally:
-            runner.run_setting = real
+    calls = []
+    spy_on_runs(monkeypatch, lambda env_, terrain, noise, level, seed, rec: calls.append((noise, level)))
 
     results, calls = evaluate(["gaussian", "floating", "zero"], [0.0, 1.0])
     assert calls == [("gaussian", 0.0), ("gaussian", 1.0), ("floating", 1.0), ("zero", 1.0)]  # 4 runs, not 6

@@ -180,32 +180,25 @@ def evaluate(cfg: EvalCfg, specs: list[MethodSpec], shared: dict, make_env: Call
         raise ValueError(f"the evaluation env has {env.num_envs} robots, the protocol's batch {batch_size(cfg)} "
                          f"(batch {cfg.batch!r}: vbcom.evaluation.runner.batch_size)")
     methods = [(spec, build_method(spec, shared, env.num_envs)) for spec in specs]
-    if cfg.batch == "setting":
-        def run(spec, method, setting):
-            terrain, noise, level, repeat = setting
-            rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
-                              level if level is not None else 0.0, seed=cfg.seed * 1000 + repeat)
-            return rec.arrays(), rec.trace()
 
-        jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
-        done = _run_once(jobs, lambda s: (s[0], *clean_setting(cfg, s[1], s[2]), s[3]), run, progress)
-        return [SettingResult(spec.label, spec.kind, terrain, noise, level, repeat, *done[id(spec), key])
-                for spec, _, (terrain, noise, level, repeat), key in done["order"]]
-
-    groups, per_robot = batch_terrains(cfg)
-
-    def run_batch(spec, method, setting):
-        noise, level = setting
-        rec = run_setting(env, method, cfg, per_robot, noise if noise != "none" else "gaussian",
-                          level if level is not None else 0.0, seed=cfg.seed * 1000)
+    def record(method, terrain, noise, level, seed) -> tuple[dict, dict | None]:
+        rec = run_setting(env, method, cfg, terrain, noise if noise != "none" else "gaussian",
+                          level if level is not None else 0.0, seed=seed)
         return rec.arrays(), rec.trace()
 
+    if cfg.batch == "setting":  # setting = (terrain, noise, level, repeat), SettingResult's order
+        jobs = [(spec, m, s) for spec, m in methods for s in settings_of(cfg, spec, m.uses_heightmap)]
+        ran = _run_once(jobs, lambda s: (s[0], *clean_setting(cfg, s[1], s[2]), s[3]),
+                        lambda m, s: record(m, s[0], s[1], s[2], cfg.seed * 1000 + s[3]), progress)
+        return [SettingResult(spec.label, spec.kind, *setting, *result) for spec, setting, result in ran]
+
+    groups, per_robot = batch_terrains(cfg)
     jobs = [(spec, m, nl) for spec, m in methods
             for nl in dict.fromkeys((n, lv) for _, n, lv, _ in settings_of(cfg, spec, m.uses_heightmap))]
-    done = _run_once(jobs, lambda s: clean_setting(cfg, *s), run_batch, progress)
+    ran = _run_once(jobs, lambda s: clean_setting(cfg, *s), lambda m, s: record(m, per_robot, *s, cfg.seed * 1000),
+                    progress)
     results = []
-    for spec, _, (noise, level), key in done["order"]:
-        arrays, trace = done[id(spec), key]
+    for spec, (noise, level), (arrays, trace) in ran:
         for g, (terrain, repeat) in enumerate(groups):
             block = slice(g * cfg.episodes, (g + 1) * cfg.episodes)
             results.append(SettingResult(spec.label, spec.kind, terrain, noise, level, repeat,
@@ -219,13 +212,13 @@ def clean_setting(cfg: EvalCfg, noise: str, level: Optional[float]) -> tuple[str
     return (cfg.noises[0], 0.0) if level == 0.0 and noise != "none" else (noise, level)
 
 
-def _run_once(jobs: list, key_of: Callable, run: Callable, progress: bool) -> dict:
-    """Run each distinct (method, key_of(setting)) of `jobs` once, in the jobs' order; returns
-    {(id(spec), key): run's result} and "order": every job with its key, for the results in protocol order."""
-    done: dict = {"order": [(spec, m, s, key_of(s)) for spec, m, s in jobs]}
-    unique: dict = {}
-    for spec, m, s, key in done["order"]:
-        unique.setdefault((id(spec), key), (spec, m, s))  # the first occurrence runs: the first noise type's
-    for (ident, key), (spec, method, setting) in tqdm(unique.items(), desc="evaluation", disable=not progress):
-        done[ident, key] = run(spec, method, setting)
-    return done
+def _run_once(jobs: list, key_of: Callable, run: Callable, progress: bool) -> list:
+    """(spec, setting, run(method, setting)) for every (spec, method, setting) of `jobs`, in their order; jobs
+    of one method whose settings have the same key_of(setting) share one run, that of the first of them."""
+    keyed = [(spec, method, setting, (id(spec), key_of(setting))) for spec, method, setting in jobs]
+    first: dict = {}
+    for spec, method, setting, key in keyed:
+        first.setdefault(key, (method, setting))
+    done = {key: run(method, setting)
+            for key, (method, setting) in tqdm(first.items(), desc="evaluation", disable=not progress)}
+    return [(spec, setting, done[key]) for spec, _, setting, key in keyed]
