@@ -5,10 +5,11 @@
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
                    [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard [--write]] [--return-accuracy]
+                   [--terrain-levels 0,0.33,0.67,1]
 
 Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
-Writes table.md (the paper's Table I layout, or an ablation table), results.json, results.csv and
-figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
+Writes table.md (the paper's Table I layout, or an ablation table, or with --terrain-levels goals and
+collisions against terrain level), results.json, results.csv and figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
 Every input (options, protocol file, output paths, checkpoints) is checked before any evaluation: a bad
 one ends with one line `play.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1: traceback).
 """
@@ -22,7 +23,6 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
 
 from vbcom.cli import ArgumentParser, check_creatable_dir, check_creatable_file, check_readable_file, run_cli
 
@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", help="comma list of noise types")
     p.add_argument("--levels", help="comma list of noise levels in [0, 1]")
     p.add_argument("--terrains", help="comma list of gap, hurdle, obstacle, flat")
+    p.add_argument("--terrain-levels", help="comma list of terrain levels in [0, 1]: the protocol at each "
+                   "(nearest terrain row), goals against level (vbcom/evaluation/level_sweep.py)")
     p.add_argument("--repeats", type=int)
     p.add_argument("--episodes", type=int, help="episodes per setting (= num_envs of the batch)")
     p.add_argument("--max-episode-s", type=float, help="episode length override, s")
@@ -207,39 +209,6 @@ def _env_factory(shared: dict, specs: list, cfg, num_envs: int | None = None):
     return (lambda: ParkourEnv(env_cfg, robot, num_envs=n, device="cpu", seed=cfg.seed)), env_cfg
 
 
-def calibrate_guard(shared: dict, cfg, out: Path, progress: bool) -> dict:
-    """99th percentile of the vision policy's largest joint speed per step (rad/s), clean perception."""
-    import torch
-    from tqdm import tqdm
-
-    from vbcom.evaluation.methods import MethodSpec, build_method
-    from vbcom.evaluation.runner import batch_size, reseed, terrain_batches
-
-    make_env, _ = _env_factory(shared, [], cfg, batch_size(cfg))
-    env = make_env()
-    method = build_method(MethodSpec("vision"), shared, env.num_envs)
-    speeds = []
-    # the protocol's layout (EvalCfg.batch): every terrain x repeat in one batch, or one batch each
-    for terrain, seed in tqdm(terrain_batches(cfg), desc="calibrating guard", disable=not progress):
-        env.perception.set_noise("gaussian", 0.0)
-        reseed(env, seed)
-        env.set_eval_mode(level=cfg.terrain_level, terrain_type=terrain)
-        obs, alive = env.get_observations(), torch.ones(env.num_envs, dtype=torch.bool)
-        for _ in range(env.max_episode_length):
-            obs, _, dones, _ = env.step(method.act(obs))
-            # a robot done on this step was already reset: its joint state is the next episode's
-            alive &= ~dones.bool()
-            speeds.append(env.joint_vel.abs().amax(dim=1)[alive].numpy())
-            if not alive.any():
-                break
-    s = np.concatenate(speeds)
-    result = {"max_joint_speed_p99": float(np.percentile(s, 99)), "p50": float(np.percentile(s, 50)),
-              "max": float(s.max()), "steps": int(s.size), "terrains": cfg.terrains, "repeats": cfg.repeats}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "guard.json").write_text(json.dumps(result, indent=2))
-    return result
-
-
 def main(argv=None) -> dict:
     """Evaluate (or calibrate, export, render); warning filters set on the way end with the call."""
     with warnings.catch_warnings():
@@ -263,7 +232,8 @@ def _main(argv=None) -> dict:
     if measuring:  # it measures and exits: the evaluation's own outputs would never be made
         unused = [flag for flag, given in (("--export", args.export), ("--video", args.video),
                                            ("--ablation", args.ablation not in (None, "none")),
-                                           ("--variant", args.variant), ("--late-obstacle", args.late_obstacle is not None))
+                                           ("--variant", args.variant), ("--late-obstacle", args.late_obstacle is not None),
+                                           ("--terrain-levels", args.terrain_levels))
                   if given]
         if unused:
             raise ValueError(f"{measuring} measures and exits, so {', '.join(unused)} would be ignored; "
@@ -271,10 +241,12 @@ def _main(argv=None) -> dict:
     shipped = _use_shipped(args)
     overrides = {"methods": _list(args.methods), "noises": _list(args.noise),
                  "levels": _list(args.levels, float, "--levels"), "terrains": _list(args.terrains),
+                 "terrain_levels": _list(args.terrain_levels, float, "--terrain-levels"),
                  "repeats": args.repeats, "episodes": args.episodes, "seed": args.seed, "ablation": args.ablation,
                  "late_obstacle_step": args.late_obstacle, "max_episode_s": args.max_episode_s,
                  "physics_threads": args.threads}
     sources = {"methods": "--methods", "noises": "--noise", "levels": "--levels", "terrains": "--terrains",
+               "terrain_levels": "--terrain-levels",
                "repeats": "--repeats", "episodes": "--episodes", "seed": "--seed", "ablation": "--ablation",
                "late_obstacle_step": "--late-obstacle", "max_episode_s": "--max-episode-s",
                "physics_threads": "--threads"}
@@ -295,6 +267,8 @@ def _main(argv=None) -> dict:
             raise ValueError(f"--export-batch {args.export_batch}: must be >= 1 (robots per call)")
         if not (args.vision and args.blind):
             raise ValueError("--export needs --vision and --blind")
+    if args.video and cfg.terrain_levels:
+        raise ValueError("--video records one setting at one terrain level; run it without --terrain-levels")
     if args.video:
         if Path(args.video).suffix.lower() not in (".mp4", ".gif"):
             raise ValueError(f"--video {args.video}: give a .mp4 or .gif file name")
@@ -311,7 +285,11 @@ def _main(argv=None) -> dict:
             check_readable_file(getattr(args, role), f"--{role}")
     shared = _load_checkpoints(args)
     if args.calibrate_guard:
-        result = calibrate_guard(shared, cfg, out, not args.no_progress)
+        from vbcom.evaluation.guard import calibrate_guard
+        from vbcom.evaluation.runner import batch_size
+
+        make_env, _ = _env_factory(shared, [], cfg, batch_size(cfg))
+        result = calibrate_guard(make_env, shared, cfg, out, not args.no_progress)
         print(json.dumps(result, indent=2))
         if args.write:
             from vbcom.shipping import store_guard
@@ -350,12 +328,23 @@ def _main(argv=None) -> dict:
     from vbcom.evaluation.runner import batch_size
 
     make_env, env_cfg = _env_factory(shared, specs, cfg, batch_size(cfg))
+    header = f"# {args.title}" + (f"\n\n**{args.note}**" if args.note else "")
+    plots.set_note(args.note)
+    if cfg.terrain_levels:
+        from vbcom.evaluation import level_sweep
+
+        by_level = level_sweep.evaluate_levels(cfg, specs, shared, make_env, progress=not args.no_progress)
+        num_goals = env_cfg.terrain.num_goals
+        paths.update(level_sweep.write_level_reports(by_level, out, num_goals, header))
+        paths["fig_terrain_levels"] = plots.plot_terrain_levels(level_sweep.level_stats(by_level, num_goals),
+                                                                out / "figures" / "terrain_levels.png")
+        print((out / "table.md").read_text())
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+        return {"paths": paths, "results": by_level}
     results = evaluate(cfg, specs, shared, make_env, progress=not args.no_progress)
     num_goals = env_cfg.terrain.num_goals
     ablation = cfg.ablation if cfg.ablation != "none" else None
-    header = f"# {args.title}" + (f"\n\n**{args.note}**" if args.note else "")
     paths.update(write_reports(results, out, num_goals, header, ablation))
-    plots.set_note(args.note)
     figs = out / "figures"
     dt = env_cfg.policy_dt
     if ablation:

@@ -223,6 +223,13 @@ def _play(ckpts, out, *extra):
     (["--ablation", "beta"], ["--ablation", "invalid choice: 'beta'", "'alpha'"]),
     (["--alpha", "0.5", "--no-threshold"], ["--alpha and --no-threshold contradict"]),
     (["--export", "x.pt", "--export-batch", "0"], ["--export-batch 0", ">= 1"]),
+    (["--terrain-levels", "0,1.5"], ["--terrain-levels", "terrain levels in [0, 1]"]),
+    (["--terrain-levels", "0,0"], ["--terrain-levels", "names a level twice"]),
+    (["--terrain-levels", "0,1", "--ablation", "alpha"], ["alpha ablation runs at one terrain_level"]),
+    (["--terrain-levels", "0,1", "--video", "v.mp4"], ["--video", "without --terrain-levels"]),
+    (["--terrain-levels", "0,1", "--calibrate-guard"], ["--calibrate-guard measures and exits", "--terrain-levels"]),
+    # the tiny checkpoints' terrain has 2 rows (TL 0 and 1): 0.2 lies on row 0
+    (["--terrain-levels", "0,0.2"], ["0.0 and 0.2 fall on the same terrain row (TL 0.000)", "0.000, 1.000"]),
 ])
 def test_play_bad_option_is_one_line(tmp_path, capsys, ckpts, extra, fragments):
     code, lines = _run("play.py", _play(ckpts, tmp_path / "out", *extra), capsys)

@@ -223,6 +223,27 @@ def plot_ablation(results: list[SettingResult], path: Path, num_goals: int, titl
     return _save(fig, path)
 
 
+def plot_terrain_levels(stats: dict, path: Path) -> Path:
+    """Goals completed against terrain level, one panel per terrain (and all pooled), one line per method
+    and noise level; `stats` from vbcom.evaluation.level_sweep.level_stats."""
+    terrains = list(dict.fromkeys(k[2] for k in stats))
+    fig, axes = plt.subplots(1, len(terrains), figsize=(3.6 * len(terrains), 3.6), sharey=True, squeeze=False)
+    for ax, terrain in zip(axes[0], terrains):
+        for (label, level, t), per_tl in stats.items():
+            if t != terrain:
+                continue
+            tls = sorted(per_tl)
+            ms = [per_tl[tl]["goals_completed"] for tl in tls]
+            name = label if level is None else f"{label}, {round(100 * level)}% noise"
+            ax.errorbar(tls, [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o", capsize=3, label=name)
+        ax.set_title(terrain if terrain != "all" else "all terrains", fontsize=9)
+        ax.set_xlabel("terrain level (0 = easiest, 1 = the paper's)")
+        ax.set_ylim(-2, 102)
+    axes[0][0].set_ylabel(METRIC_TITLES["goals_completed"])
+    axes[0][-1].legend(fontsize=7)
+    return _save(fig, path)
+
+
 TAG_YLABELS = {"terrain_level": "mean terrain level (0 = easiest, 1 = hardest)",
                "return_estimator": "return estimator loss (MSE)", "goals_reached": "goals reached (fraction)",
                "velocity_estimator": "velocity estimator loss (MSE)", "mean_reward": "mean episode reward"}

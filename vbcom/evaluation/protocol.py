@@ -36,6 +36,9 @@ class EvalCfg:
     repeats: int = 3  # independent repetitions (seeds) of every setting: mean +- std over these
     episodes: int = 10  # episodes per setting, run as one batch (num_envs = episodes)
     terrain_level: float = 1.0  # normalised terrain level of the evaluation courses (the paper: maximum)
+    # a difficulty curve instead: the protocol once at each of these levels (vbcom/evaluation/level_sweep.py,
+    # play.py --terrain-levels); null = the one terrain_level above
+    terrain_levels: Optional[list[float]] = None
     max_episode_s: Optional[float] = None  # s, a fixed episode length; null = as in training (stretched to v_c)
     # m/s, the speed command v_c of every evaluation episode (training draws it from a range): 0.75, just
     # above the paper's reported average velocity of VB-Com (0.71 m/s), which includes slow-downs
@@ -72,6 +75,14 @@ class EvalCfg:
                 raise ValueError(f"noise level {lv} is outside [0, 1]; valid levels are 0.0 .. 1.0")
         if not 0.0 <= self.terrain_level <= 1.0:
             raise ValueError(f"terrain_level {self.terrain_level} is outside [0, 1]")
+        if self.terrain_levels is not None:
+            if not self.terrain_levels or any(not 0.0 <= tl <= 1.0 for tl in self.terrain_levels):
+                raise ValueError(f"terrain_levels {self.terrain_levels}: give one or more terrain levels in [0, 1]")
+            if len(set(self.terrain_levels)) != len(self.terrain_levels):
+                raise ValueError(f"terrain_levels {self.terrain_levels} names a level twice")
+            if self.ablation != "none":
+                raise ValueError(f"terrain_levels sweeps the methods over terrain levels; the {self.ablation} "
+                                 "ablation runs at one terrain_level: give one of them")
         if not self.command_lin_vel > 0.0:
             raise ValueError(f"command_lin_vel {self.command_lin_vel} must be > 0 m/s (0 never reaches a goal)")
         if self.repeats < 1 or self.episodes < 1:

@@ -51,14 +51,14 @@ def grouped_metrics(results: list[SettingResult], key, num_goals: int) -> dict:
     return out
 
 
-def _fmt(mean_std, digits=2) -> str:
+def fmt_stat(mean_std, digits=2) -> str:
     mean, std = mean_std
     if math.isnan(mean):
         return "n/a"
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _level_name(level: Optional[float]) -> str:
+def level_name(level: Optional[float]) -> str:
     return "— (no heightmap)" if level is None else f"{round(100 * level):d}% noise"
 
 
@@ -72,7 +72,7 @@ def table_one(results: list[SettingResult], num_goals: int, noise: Optional[str]
     for lv in levels:
         for (slv, label), m in stats.items():
             if slv == lv:
-                lines.append(f"| {_level_name(lv)} | {label} | " + " | ".join(_fmt(m[k]) for k in METRICS) + " |")
+                lines.append(f"| {level_name(lv)} | {label} | " + " | ".join(fmt_stat(m[k]) for k in METRICS) + " |")
     return "\n".join(lines)
 
 
@@ -82,7 +82,7 @@ def ablation_table(results: list[SettingResult], num_goals: int, title: str) -> 
     lines = [f"| {title} | " + " | ".join(METRIC_TITLES[m] for m in ABLATION_METRICS) + " |",
              "|" + "---|" * (len(ABLATION_METRICS) + 1)]
     for label, m in stats.items():
-        lines.append(f"| {label} | " + " | ".join(_fmt(m[k]) for k in ABLATION_METRICS) + " |")
+        lines.append(f"| {label} | " + " | ".join(fmt_stat(m[k]) for k in ABLATION_METRICS) + " |")
     return "\n".join(lines)
 
 
@@ -102,7 +102,7 @@ def switching_table(results: list[SettingResult]) -> Optional[str]:
         per_repeat = [pooled_switch_stats([r.trace for r in rs], [r.arrays["failed"] for r in rs])
                       for _, rs in sorted(by_repeat.items())]
         stats = aggregate(per_repeat)
-        lines.append(f"| {_level_name(level)} | {label} | " + " | ".join(_fmt(stats[k]) for k in SWITCH_STATS) + " |")
+        lines.append(f"| {level_name(level)} | {label} | " + " | ".join(fmt_stat(stats[k]) for k in SWITCH_STATS) + " |")
     return "\n".join(lines)
 
 
@@ -153,8 +153,6 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
                   "episode, of the failed episodes the share whose last step the vision policy acted, and of "
                   "the switches to blind the share made by the threshold alone (G_b <= G_th while still below "
                   "the smoothed G_v; the rest by the comparison) (vbcom/evaluation/switch_stats.py).", "", switching, ""]
-    paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
-    paths["table"].write_text("\n".join(parts))
     rows = per_setting_rows(results, num_goals)
     summary = grouped_metrics(results, lambda r: (r.label, r.noise, r.level), num_goals)
     payload = {
@@ -163,7 +161,14 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
         "summary": [{"method": k[0], "noise": k[1], "level": k[2],
                      **{m: {"mean": v[m][0], "std": v[m][1]} for m in METRICS}} for k, v in summary.items()],
     }
-    paths["json"].write_text(json.dumps(_nan_to_none(payload), indent=2, default=_json_default, allow_nan=False))
+    return write_files(out_dir, "\n".join(parts), payload, rows)
+
+
+def write_files(out_dir: Path, table: str, payload: dict, rows: list[dict]) -> dict[str, Path]:
+    """table.md, results.json (strict JSON: NaN -> null) and results.csv (`rows`) in `out_dir`."""
+    paths = {"table": out_dir / "table.md", "json": out_dir / "results.json", "csv": out_dir / "results.csv"}
+    paths["table"].write_text(table)
+    paths["json"].write_text(json.dumps(nan_to_none(payload), indent=2, default=json_default, allow_nan=False))
     with open(paths["csv"], "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -171,18 +176,18 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
     return paths
 
 
-def _nan_to_none(obj):
+def nan_to_none(obj):
     """Strict JSON: a metric that is undefined (NaN, e.g. reach steps without any goal) becomes null."""
     if isinstance(obj, float) and math.isnan(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _nan_to_none(v) for k, v in obj.items()}
+        return {k: nan_to_none(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_nan_to_none(v) for v in obj]
+        return [nan_to_none(v) for v in obj]
     return obj
 
 
-def _json_default(obj):
+def json_default(obj):
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
