@@ -35,5 +35,9 @@ obstacle:                    # paper: length [0.1+0.1TL, 0.2+0.2TL] (lateral), w
   height: {low: [1.4, 0.0], high: [1.8, 0.0]}
 move_up_completion: 0.75     # reached >= 6 of 8 goals -> one level up
 move_down_completion: 0.25   # reached < 2 of 8 goals -> one level down
+# With 8 gaps in a row, 6 of 8 to move up and < 2 to move down hold a robot only on a row where it crosses
+# ~86 % of the gaps: the G1 gap robots stayed on row 0 (0.1-0.2 m gaps). The G1 runs since 2026-12-21
+# (thirteenth session) train with --set env.terrain.move_up_completion=0.5 --set
+# env.terrain.move_down_completion=0.125 (legged_gym's half the course; ~72 %): docs/training_log.md.
 max_init_level: 4            # robots start on rows 0..4
 seed: 0                      # same seed -> identical terrain
