@@ -9,7 +9,8 @@
 
 Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
 Writes table.md (the paper's Table I layout, or an ablation table, or with --terrain-levels goals and
-collisions against terrain level), results.json, results.csv and figures/*.png into --out. A seed makes a run repeatable. `play.main(argv)` is the same from Python.
+collisions against terrain level), results.json, results.csv and figures/*.png into --out. A seed makes a
+run repeatable. `play.main(argv)` is the same from Python.
 Every input (options, protocol file, output paths, checkpoints) is checked before any evaluation: a bad
 one ends with one line `play.py: error: ...` and exit status 2 (--debug or VBCOM_DEBUG=1: traceback).
 """
@@ -22,7 +23,6 @@ import re
 import sys
 import warnings
 from pathlib import Path
-
 
 from vbcom.cli import ArgumentParser, check_creatable_dir, check_creatable_file, check_readable_file, run_cli
 

@@ -236,7 +236,7 @@ def plot_terrain_levels(stats: dict, path: Path) -> Path:
             ms = [per_tl[tl]["goals_completed"] for tl in tls]
             name = label if level is None else f"{label}, {round(100 * level)}% noise"
             ax.errorbar(tls, [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o", capsize=3, label=name)
-        ax.set_title(terrain if terrain != "all" else "all terrains", fontsize=9)
+        ax.set_title(terrain if terrain != "all" else "all terrains", fontsize=9)  # level_sweep.ALL_TERRAINS
         ax.set_xlabel("terrain level (0 = easiest, 1 = the paper's)")
         ax.set_ylim(-2, 102)
     axes[0][0].set_ylabel(METRIC_TITLES["goals_completed"])
