@@ -15,6 +15,7 @@ import torch
 
 from envs.parkour_resets import ids_tensor
 from envs.parkour_state import yaw_quat
+from envs.terrain.curriculum import nearest_row
 
 
 class EvalHooksMixin:
@@ -27,7 +28,7 @@ class EvalHooksMixin:
         settings in one batch), turn the curriculum off, record per-episode metrics, reset all."""
         if not 0.0 <= float(level) <= 1.0:
             raise ValueError(f"level must be a terrain level in [0, 1], got {level}")
-        row = int(np.argmin(np.abs(self.terrain.levels - float(level))))
+        row = nearest_row(self.terrain.levels, level)
         types = self.terrain.col_types
         per_env = [terrain_type] * self.num_envs if terrain_type is None or isinstance(terrain_type, str) \
             else list(terrain_type)

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import play
-from tiny_checkpoint import play_args as _args
+from tiny_checkpoint import play_args as _args, spy_on_runs
 
 
 def _eval_env(checkpoints, cfg, num_envs):
@@ -17,21 +17,6 @@ def _eval_env(checkpoints, cfg, num_envs):
 
     vision = load_policy(checkpoints["vision"])
     return vision, ParkourEnv(eval_env_cfg(vision.cfg, cfg), robots.load("g1"), num_envs=num_envs, seed=0)
-
-
-def spy_on_runs(monkeypatch, on_run):
-    """Replace runner.run_setting (for this test) by one that calls on_run(env, terrain, noise, level, seed,
-    recorder) after each real run."""
-    from vbcom.evaluation import runner
-
-    real = runner.run_setting
-
-    def spy(env_, method, cfg_, terrain, noise, level, seed):
-        rec = real(env_, method, cfg_, terrain, noise, level, seed)
-        on_run(env_, terrain, noise, level, seed, rec)
-        return rec
-
-    monkeypatch.setattr(runner, "run_setting", spy)
 
 
 def test_set_eval_mode_with_one_type_per_robot_puts_each_on_its_own_type(checkpoints):
@@ -65,7 +50,7 @@ def test_batched_protocol_gives_one_result_per_terrain_and_repeat_from_its_own_r
     shared = {"vision": vision, "blind": load_policy(checkpoints["blind"])}
     records = []
 
-    def on_run(env_, terrain, noise, level, seed, rec):
+    def on_run(env_, cfg_, terrain, noise, level, seed, rec):
         records.append((terrain, noise, level, seed, rec.arrays()))
         rows, cols = env_.eval_tiles
         assert [env_.terrain.col_types[c] for c in cols.tolist()] == terrain  # every robot on its own type
@@ -104,7 +89,7 @@ def test_per_setting_layout_runs_one_batch_of_episodes_per_setting(checkpoints, 
                   repeats=2, episodes=2, max_episode_s=0.3)
     vision, env = _eval_env(checkpoints, cfg, 2)
     seeds = []
-    spy_on_runs(monkeypatch, lambda env_, terrain, noise, level, seed, rec: seeds.append((terrain, seed)))
+    spy_on_runs(monkeypatch, lambda env_, cfg_, terrain, noise, level, seed, rec: seeds.append((terrain, seed)))
     results = runner.evaluate(cfg, [MethodSpec("vision")], {"vision": vision}, lambda: env, progress=False)
     assert seeds == [("gap", 0), ("gap", 1), ("hurdle", 0), ("hurdle", 1)]  # repeat r: seed * 1000 + r
     assert [(r.terrain, r.repeat, r.arrays["reward"].shape[1]) for r in results] == [
@@ -172,7 +157,7 @@ def test_the_clean_setting_runs_once_for_every_noise_type_and_equals_its_own_run
         return runner.evaluate(cfg, [MethodSpec("vbcom")], shared, lambda: env, progress=False), list(calls)
 
     calls = []
-    spy_on_runs(monkeypatch, lambda env_, terrain, noise, level, seed, rec: calls.append((noise, level)))
+    spy_on_runs(monkeypatch, lambda env_, cfg_, terrain, noise, level, seed, rec: calls.append((noise, level)))
 
     results, calls = evaluate(["gaussian", "floating", "zero"], [0.0, 1.0])
     assert calls == [("gaussian", 0.0), ("gaussian", 1.0), ("floating", 1.0), ("zero", 1.0)]  # 4 runs, not 6

@@ -7,22 +7,15 @@ import numpy as np
 import pytest
 
 import play
-from tiny_checkpoint import play_args as _args
+from tiny_checkpoint import play_args as _args, spy_on_runs
 from vbcom.evaluation import level_sweep
 from vbcom.evaluation.report import SettingResult
 
 
 def test_each_level_runs_on_its_row_and_equals_a_separate_run_there(checkpoints, tmp_path, monkeypatch):
-    from vbcom.evaluation import runner
-
-    real, rows_seen = runner.run_setting, []
-
-    def spy(env, method, cfg, terrain, noise, level, seed):
-        rec = real(env, method, cfg, terrain, noise, level, seed)
-        rows_seen.append((cfg.terrain_level, set(env.eval_tiles[0].tolist())))
-        return rec
-
-    monkeypatch.setattr(runner, "run_setting", spy)
+    rows_seen = []
+    spy_on_runs(monkeypatch,
+                lambda env, cfg, *_: rows_seen.append((cfg.terrain_level, set(env.eval_tiles[0].tolist()))))
     res = play.main(_args(checkpoints, tmp_path / "sweep", "--terrain-levels", "1,0"))
     # the tiny terrain has 2 rows: TL 1 is row 1, TL 0 row 0, in the order asked
     assert list(res["results"]) == [1.0, 0.0]
@@ -31,7 +24,7 @@ def test_each_level_runs_on_its_row_and_equals_a_separate_run_there(checkpoints,
     for name in ("table.md", "results.json", "results.csv", "figures/terrain_levels.png"):
         assert (tmp_path / "sweep" / name).is_file(), name
     sweep_rows = list(csv.DictReader(open(tmp_path / "sweep" / "results.csv")))
-    monkeypatch.setattr(runner, "run_setting", real)
+    monkeypatch.undo()  # the separate runs below without the spy
     for tl in (0.0, 1.0):
         cfg = tmp_path / f"tl{tl}.yaml"
         cfg.write_text(open("cfg/eval/smoke.yaml").read().replace("terrain_level: 1.0", f"terrain_level: {tl}"))

@@ -1,5 +1,5 @@
 """Tiny untrained checkpoints written by the real runner, for tests that load, compose and evaluate policies
-in seconds (play.py, ship.py, the README's commands)."""
+in seconds (play.py, ship.py, the README's commands), and a spy on the evaluation's runs."""
 import torch
 
 SMALL = ["policy.actor_hidden_dims=[32,32]", "policy.critic_hidden_dims=[32]", "policy.terrain_encoder_dims=[16,8]",
@@ -26,3 +26,18 @@ def play_args(ck, out, *extra):
     0.4 s episodes and one repeat."""
     return ["--vision", str(ck["vision"]), "--blind", str(ck["blind"]), "--cfg", "cfg/eval/smoke.yaml",
             "--max-episode-s", "0.4", "--repeats", "1", "--out", str(out), "--no-progress", *extra]
+
+
+def spy_on_runs(monkeypatch, on_run):
+    """Replace runner.run_setting (for this test) by one that calls on_run(env, cfg, terrain, noise, level,
+    seed, recorder) after each real run."""
+    from vbcom.evaluation import runner
+
+    real = runner.run_setting
+
+    def spy(env_, method, cfg_, terrain, noise, level, seed):
+        rec = real(env_, method, cfg_, terrain, noise, level, seed)
+        on_run(env_, cfg_, terrain, noise, level, seed, rec)
+        return rec
+
+    monkeypatch.setattr(runner, "run_setting", spy)

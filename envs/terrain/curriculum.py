@@ -7,6 +7,7 @@ robots keep visiting every level instead of piling up at the top.
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from envs.terrain.config import TerrainCfg
@@ -40,3 +41,8 @@ def initial_tiles(num_envs: int, cfg: TerrainCfg, generator: torch.Generator | N
                          device=_draw_device(generator, device)).to(device)
     cols = (torch.arange(num_envs) * cfg.num_cols // num_envs).to(device)
     return rows, cols
+
+
+def nearest_row(row_levels, level: float) -> int:
+    """The row whose terrain level (`row_levels`, one per row) is nearest `level` (the lower row on a tie)."""
+    return int(np.argmin(np.abs(np.asarray(row_levels, dtype=float) - float(level))))

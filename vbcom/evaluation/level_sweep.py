@@ -21,6 +21,7 @@ from typing import Callable
 
 import numpy as np
 
+from envs.terrain.curriculum import nearest_row
 from vbcom.evaluation.protocol import EvalCfg
 from vbcom.evaluation.report import (METRIC_TITLES, SettingResult, fmt_stat, grouped_metrics, level_name,
                                      per_setting_rows, write_files)
@@ -33,7 +34,7 @@ ALL_TERRAINS = "all"  # the row of a method and noise level pooled over the terr
 def row_levels(row_tl: np.ndarray, asked: list[float]) -> list[float]:
     """The terrain level of the row nearest each asked level (`ParkourEnv.set_eval_mode`'s choice)."""
     row_tl = np.asarray(row_tl, dtype=float)
-    used = [float(row_tl[int(np.argmin(np.abs(row_tl - tl)))]) for tl in asked]
+    used = [float(row_tl[nearest_row(row_tl, tl)]) for tl in asked]
     for i, tl in enumerate(used):
         if tl in used[:i]:
             other = asked[used.index(tl)]
