@@ -106,49 +106,49 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def resolve(args: argparse.Namespace, base: dict | None = None) -> dict:
     """The validated, resolved experiment dict of the command line: composed from cfg/, or, with `base` (a
     checkpoint's configuration, --estimators-only), that configuration with the command line's settings."""
-    from vbcom.config import compose, experiment_from_dict
+    from vbcom.config import compose, recompose
 
     run = {k: v for k, v in {"num_envs": args.num_envs, "device": args.device, "seed": args.seed,
                              "run_dir": args.run_dir}.items() if v is not None}
     overrides = list(args.overrides)
     if args.max_iterations is not None:
         overrides.append(f"train.max_iterations={args.max_iterations}")
-    if base is not None:
-        return _recompose(base, run, overrides, args)
-    resolved = compose(args.robot, args.policy, args.terrain, run=run, overrides=overrides)
-    try:
-        experiment_from_dict(resolved, "configuration after --set")  # re-validate every section
-    except ConfigError as err:  # name the override that made it invalid, not just the section
-        for k in range(len(overrides)):
-            partial = compose(args.robot, args.policy, args.terrain, run=run, overrides=overrides[: k + 1])
-            try:
-                experiment_from_dict(partial, "configuration")
-            except ConfigError as inner:
-                option = f"--set {overrides[k]}" if k < len(args.overrides) else f"--max-iterations {args.max_iterations}"
-                raise ConfigError(f"{option}: {str(inner).removeprefix('configuration: ')}") from err
-        raise
-    return resolved
-
-
-def _recompose(base: dict, run: dict, overrides: list[str], args: argparse.Namespace) -> dict:
-    """`base` with the run settings and overrides, validated; an invalid result names the override."""
-    from vbcom.config import experiment_from_dict, recompose
-
+    if base is None:
+        return _validated(lambda given: compose(args.robot, args.policy, args.terrain, run=run, overrides=given),
+                          overrides, args, source=None)
     for name, given in (("robot", args.robot), ("terrain", args.terrain)):
         if base["run"][name] != given:
             raise ValueError(f"--{name} {given}: the policy given to --estimators-only was trained with "
                              f"--{name} {base['run'][name]}, and its estimators train on its own task")
     run = {"run_dir": None, **run}  # never the source's own run folder
-    resolved = recompose(base, run, overrides)  # an unknown key: the error names its --set already
-    for k in range(len(overrides) + 1):  # the first override after which the dict is invalid
-        try:
-            experiment_from_dict(recompose(base, run, overrides[:k]), "configuration")
-        except ConfigError as err:
-            if k == 0:
-                raise ConfigError(f"the checkpoint's configuration: {err}") from None
-            option = f"--set {overrides[k - 1]}" if k - 1 < len(args.overrides) else f"--max-iterations {args.max_iterations}"
-            raise ConfigError(f"{option}: {str(err).removeprefix('configuration: ')}") from None
-    return resolved
+    return _validated(lambda given: recompose(base, run, given), overrides, args,
+                      source="the checkpoint's configuration")
+
+
+def _validated(build, overrides: list[str], args: argparse.Namespace, source: str | None) -> dict:
+    """build(overrides), validated in every section. When it is invalid, the error names the first override
+    after which build(overrides[:k]) is (or `source`, when build([]) already is) rather than a section only.
+    An unknown key fails in build itself, whose error names its --set already."""
+    from vbcom.config import experiment_from_dict
+
+    resolved = build(overrides)
+    try:
+        experiment_from_dict(resolved, "configuration after --set")
+        return resolved
+    except ConfigError:
+        for k in range(len(overrides) + 1):
+            try:
+                experiment_from_dict(build(overrides[:k]), "configuration")
+            except ConfigError as inner:
+                reason = str(inner).removeprefix("configuration: ")
+                if k == 0:
+                    if source is None:
+                        raise
+                    raise ConfigError(f"{source}: {reason}") from None
+                option = (f"--set {overrides[k - 1]}" if k - 1 < len(args.overrides)
+                          else f"--max-iterations {args.max_iterations}")
+                raise ConfigError(f"{option}: {reason}") from None
+        raise
 
 
 def header(exp, run_dir: Path, resume: str | None, init_from: str | None = None) -> str:
