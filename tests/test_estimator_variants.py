@@ -149,6 +149,22 @@ def test_bad_estimator_runs_are_refused_before_any_work(sources, tmp_path, extra
     assert not (tmp_path / "x").exists()
 
 
+def test_an_invalid_checkpoint_configuration_is_named_and_a_set_may_mend_it(sources):
+    """The error names the checkpoint's own configuration when it is invalid before any --set, once (not
+    'configuration: configuration:'), and a --set that makes the whole valid is accepted."""
+    config = load_checkpoint(sources["vision"])["config"]
+    config["train"]["algorithm"]["gamma"] = 1.5  # as a hand-edited or older checkpoint might hold
+    args = train.parse_args([*COMMON, "--policy", "vision", "--estimators-only", "1", "--init-from", "x.pt"])
+    with pytest.raises(ValueError, match=r"^the checkpoint's configuration: train\.algorithm: "
+                       r"algorithm\.gamma must lie in \(0, 1\], got 1\.5$") as err:
+        train.resolve(args, config)
+    assert "configuration: configuration" not in str(err.value)
+    mended = train.parse_args([*COMMON, "--policy", "vision", "--estimators-only", "1", "--init-from", "x.pt",
+                               "--set", "train.algorithm.gamma=0.98", "--max-iterations", "3"])
+    resolved = train.resolve(mended, config)
+    assert resolved["train"]["algorithm"]["gamma"] == 0.98 and resolved["train"]["max_iterations"] == 3
+
+
 def test_an_estimator_run_resumes_only_with_its_own_variants(sources, tmp_path):
     last = train.main([*COMMON, "--policy", "blind", "--estimators-only", "1", "--init-from", str(sources["blind"]),
                        "--max-iterations", "1", "--run-dir", str(tmp_path / "a")])
