@@ -12,7 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vbcom.evaluation.report import ABLATION_METRICS, METRIC_TITLES, SettingResult, grouped_metrics  # noqa: E402
+from vbcom.evaluation.report import (ABLATION_METRICS, ALL_TERRAINS, METRIC_TITLES, SettingResult,  # noqa: E402
+                                     grouped_metrics)
 
 
 NOTE = {"text": ""}  # a line printed under every figure (e.g. "SMOKE run"), set by `set_note`
@@ -236,7 +237,7 @@ def plot_terrain_levels(stats: dict, path: Path) -> Path:
             ms = [per_tl[tl]["goals_completed"] for tl in tls]
             name = label if level is None else f"{label}, {round(100 * level)}% noise"
             ax.errorbar(tls, [m[0] for m in ms], yerr=[m[1] for m in ms], marker="o", capsize=3, label=name)
-        ax.set_title(terrain if terrain != "all" else "all terrains", fontsize=9)  # level_sweep.ALL_TERRAINS
+        ax.set_title(terrain if terrain != ALL_TERRAINS else "all terrains", fontsize=9)
         ax.set_xlabel("terrain level (0 = easiest, 1 = the paper's)")
         ax.set_ylim(-2, 102)
     axes[0][0].set_ylabel(METRIC_TITLES["goals_completed"])

@@ -23,12 +23,11 @@ import numpy as np
 
 from envs.terrain.curriculum import nearest_row
 from vbcom.evaluation.protocol import EvalCfg
-from vbcom.evaluation.report import (METRIC_TITLES, SettingResult, fmt_stat, grouped_metrics, level_name,
-                                     per_setting_rows, write_files)
+from vbcom.evaluation.report import (ALL_TERRAINS, METRIC_TITLES, SettingResult, fmt_stat, grouped_metrics,
+                                     level_name, per_setting_rows, write_files)
 from vbcom.evaluation.runner import evaluate
 
 SWEEP_METRICS = ("goals_completed", "collision_steps")
-ALL_TERRAINS = "all"  # the row of a method and noise level pooled over the terrains
 
 
 def row_levels(row_tl: np.ndarray, asked: list[float]) -> list[float]:

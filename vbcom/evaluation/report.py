@@ -25,6 +25,7 @@ METRIC_TITLES = {
     "fail_rate": "Fail Rate", "collision_steps": "Collision Steps(%)", "reach_steps": "Reach Steps",
 }
 ABLATION_METRICS = ("goals_completed", "collision_steps", "reach_steps")  # Tables II and III
+ALL_TERRAINS = "all"  # the terrain name of a row pooled over the terrains (level sweep table and figure)
 
 
 @dataclass
