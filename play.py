@@ -4,8 +4,8 @@
                    [--methods vbcom,vision,blind,noisy] [--noise gaussian,forward,lateral,floating,zero]
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
-                   [--late-obstacle STEP] [--export vbcom.pt] [--calibrate-guard [--write]] [--return-accuracy]
-                   [--terrain-levels 0,0.33,0.67,1]
+                   [--late-obstacle STEP] [--hold both|blind] [--period STEPS] [--export vbcom.pt]
+                   [--calibrate-guard [--write]] [--return-accuracy] [--terrain-levels 0,0.33,0.67,1]
 
 Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
 Writes table.md (the paper's Table I layout, or an ablation table, or with --terrain-levels goals and
@@ -79,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-joint-speed", type=float, help="VB-Com joint-speed guard, rad/s")
     p.add_argument("--hold", choices=["both", "blind"], help="which switches hold for the period T: both "
                    "(default) or only a switch to blind (vbcom/switching.py)")
+    p.add_argument("--period", type=int, metavar="STEPS", help="steps a VB-Com switch holds (default: the "
+                   "estimators' period T stored in the vision checkpoint, 50 steps = 1 s for the shipped files)")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
@@ -149,6 +151,9 @@ def _rule(args) -> dict:
         raise ValueError(f"--max-joint-speed {args.max_joint_speed}: must be a positive number of rad/s")
     if args.no_threshold and args.alpha is not None:
         raise ValueError("--alpha and --no-threshold contradict each other; give one of them")
+    if args.period is not None and args.period < 1:
+        raise ValueError(f"--period {args.period}: must be a whole number of env steps >= 1 "
+                         "(leave it out for the checkpoint's T)")
     rule = {}
     if args.no_threshold:
         rule["alpha"] = None
@@ -158,6 +163,8 @@ def _rule(args) -> dict:
         rule["max_joint_speed"] = args.max_joint_speed
     if args.hold is not None:
         rule["hold"] = args.hold
+    if args.period is not None:
+        rule["period"] = args.period
     return rule
 
 
@@ -175,6 +182,9 @@ def method_specs(cfg, args) -> list:
         if not args.variant:
             raise ValueError("--ablation period needs --variant LABEL=VISION.pt,BLIND.pt (one per trained period "
                              "T in {1, 5, 50, 100} and one for the MC target)")
+        if args.period is not None:
+            raise ValueError("--period fixes one switch period for every variant, but --ablation period compares "
+                             "each variant at its own trained T; drop --period")
         return [MethodSpec("vbcom", label=label, rule=_rule(args),
                            checkpoints={"vision": load_policy(v), "blind": load_policy(b)})
                 for label, v, b in args.variant]

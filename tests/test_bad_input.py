@@ -222,6 +222,7 @@ def _play(ckpts, out, *extra):
     (["--max-joint-speed", "-3"], ["--max-joint-speed -3.0", "positive"]),
     (["--ablation", "beta"], ["--ablation", "invalid choice: 'beta'", "'alpha'"]),
     (["--alpha", "0.5", "--no-threshold"], ["--alpha and --no-threshold contradict"]),
+    (["--period", "0"], ["--period 0", "whole number of env steps >= 1"]),
     (["--export", "x.pt", "--export-batch", "0"], ["--export-batch 0", ">= 1"]),
     (["--terrain-levels", "0,1.5"], ["--terrain-levels", "terrain levels in [0, 1]"]),
     (["--terrain-levels", "0,0"], ["--terrain-levels", "names a level twice"]),

@@ -124,6 +124,21 @@ def test_hold_option_reaches_the_switching_rule(checkpoints):
         assert build_method(spec, shared, 2).policy.rule.hold_vision is hold_vision
 
 
+def test_period_option_overrides_the_checkpoints_T(checkpoints):
+    from vbcom.checkpoint import load_policy
+    from vbcom.vbcom_policy import checkpoint_period
+    from vbcom.evaluation.methods import build_method
+    from vbcom.evaluation.protocol import load_eval_cfg
+
+    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
+    cfg = load_eval_cfg("cfg/eval/smoke.yaml")
+    stored = checkpoint_period(shared["vision"])
+    for extra, period in (((), stored), (("--period", str(stored + 7)), stored + 7)):
+        args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
+        spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
+        assert build_method(spec, shared, 2).policy.rule.period == period
+
+
 def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the_goal_counts():
     from vbcom.evaluation.recorder import pool
 
