@@ -270,6 +270,14 @@ def _main(argv=None) -> dict:
             print(f"not shipped: {sorted(set(cfg.methods) - set(kept))}; evaluating {kept}", flush=True)
             cfg = load_eval_cfg(args.cfg, {**overrides, "methods": kept}, sources)
     rule = _rule(args)
+    rule_flags = [flag for flag, given in (("--alpha", args.alpha is not None), ("--no-threshold", args.no_threshold),
+                                           ("--max-joint-speed", args.max_joint_speed is not None),
+                                           ("--hold", args.hold is not None), ("--period", args.period is not None))
+                  if given]
+    uses_rule = args.export or (not measuring and ("vbcom" in cfg.methods or cfg.ablation != "none"))
+    if rule_flags and not uses_rule:
+        raise ValueError(f"{', '.join(rule_flags)} set VB-Com's switching rule, which this run does not use "
+                         f"({measuring or 'methods ' + ', '.join(cfg.methods)}); add vbcom to --methods or drop them")
     out = check_creatable_dir(args.out, "--out")
     if args.export:
         check_creatable_file(args.export, "--export")
