@@ -143,6 +143,11 @@ def _load_checkpoints(args) -> dict:
     return shared
 
 
+# SwitchCfg option -> the play.py flag that sets it (_rule)
+RULE_FLAGS = {"alpha": "--alpha/--no-threshold", "max_joint_speed": "--max-joint-speed", "hold": "--hold",
+              "period": "--period"}
+
+
 def _rule(args) -> dict:
     if args.alpha is not None and not (math.isfinite(args.alpha) and args.alpha >= 0):
         raise ValueError(f"--alpha {args.alpha}: must be a finite number >= 0 (G_th = mean of G_b over the "
@@ -270,12 +275,9 @@ def _main(argv=None) -> dict:
             print(f"not shipped: {sorted(set(cfg.methods) - set(kept))}; evaluating {kept}", flush=True)
             cfg = load_eval_cfg(args.cfg, {**overrides, "methods": kept}, sources)
     rule = _rule(args)
-    rule_flags = [flag for flag, given in (("--alpha", args.alpha is not None), ("--no-threshold", args.no_threshold),
-                                           ("--max-joint-speed", args.max_joint_speed is not None),
-                                           ("--hold", args.hold is not None), ("--period", args.period is not None))
-                  if given]
     uses_rule = args.export or (not measuring and ("vbcom" in cfg.methods or cfg.ablation != "none"))
-    if rule_flags and not uses_rule:
+    if rule and not uses_rule:
+        rule_flags = [RULE_FLAGS[key] for key in rule]
         raise ValueError(f"{', '.join(rule_flags)} set VB-Com's switching rule, which this run does not use "
                          f"({measuring or 'methods ' + ', '.join(cfg.methods)}); add vbcom to --methods or drop them")
     out = check_creatable_dir(args.out, "--out")

@@ -225,7 +225,7 @@ def _play(ckpts, out, *extra):
     (["--period", "0"], ["--period 0", "whole number of env steps >= 1"]),
     (["--methods", "vision,blind", "--period", "100", "--hold", "blind"],
      ["--hold, --period set VB-Com's switching rule, which this run does not use", "methods vision, blind"]),
-    (["--calibrate-guard", "--alpha", "1"], ["--alpha set VB-Com's switching rule", "(--calibrate-guard)"]),
+    (["--calibrate-guard", "--alpha", "1"], ["--alpha/--no-threshold set VB-Com's switching rule", "(--calibrate-guard)"]),
     (["--export", "x.pt", "--export-batch", "0"], ["--export-batch 0", ">= 1"]),
     (["--terrain-levels", "0,1.5"], ["--terrain-levels", "terrain levels in [0, 1]"]),
     (["--terrain-levels", "0,0"], ["--terrain-levels", "names a level twice"]),

@@ -111,32 +111,31 @@ def test_recorder_action_rate_is_the_mean_squared_action_change_over_each_episod
     assert SettingRecorder(2).mean_action_rate() is None
 
 
+def _vbcom_rule(checkpoints, *extra):
+    """The switching rule of the VB-Com method that play.py builds from its arguments `extra`."""
+    from vbcom.checkpoint import load_policy
+    from vbcom.evaluation.methods import build_method
+    from vbcom.evaluation.protocol import load_eval_cfg
+
+    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
+    args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
+    spec = next(s for s in play.method_specs(load_eval_cfg("cfg/eval/smoke.yaml"), args) if s.kind == "vbcom")
+    return build_method(spec, shared, 2).policy.rule
+
+
 def test_hold_option_reaches_the_switching_rule(checkpoints):
-    from vbcom.checkpoint import load_policy
-    from vbcom.evaluation.methods import build_method
-    from vbcom.evaluation.protocol import load_eval_cfg
-
-    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
-    cfg = load_eval_cfg("cfg/eval/smoke.yaml")
-    for extra, hold_vision in (((), True), (("--hold", "blind"), False)):
-        args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
-        spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
-        assert build_method(spec, shared, 2).policy.rule.hold_vision is hold_vision
+    assert _vbcom_rule(checkpoints).hold_vision is True
+    assert _vbcom_rule(checkpoints, "--hold", "blind").hold_vision is False
 
 
-def test_period_option_overrides_the_checkpoints_T(checkpoints):
-    from vbcom.checkpoint import load_policy
-    from vbcom.vbcom_policy import checkpoint_period
-    from vbcom.evaluation.methods import build_method
-    from vbcom.evaluation.protocol import load_eval_cfg
+def test_period_option_overrides_the_checkpoints_T(tmp_path):
+    from tiny_checkpoint import tiny_checkpoint
 
-    shared = {k: load_policy(checkpoints[k]) for k in ("vision", "blind")}
-    cfg = load_eval_cfg("cfg/eval/smoke.yaml")
-    stored = checkpoint_period(shared["vision"])
-    for extra, period in (((), stored), (("--period", str(stored + 7)), stored + 7)):
-        args = play.build_parser().parse_args(_args(checkpoints, "unused", *extra))
-        spec = next(s for s in play.method_specs(cfg, args) if s.kind == "vbcom")
-        assert build_method(spec, shared, 2).policy.rule.period == period
+    trained_t = ["train.estimators.switch_period=13"]  # not the default 50, so the default is read from the file
+    pair = {kind: tiny_checkpoint("g1", kind, tmp_path / f"{kind}.pt", seed, trained_t)
+            for seed, kind in enumerate(("vision", "blind"))}
+    assert _vbcom_rule(pair).period == 13
+    assert _vbcom_rule(pair, "--period", "20").period == 20
 
 
 def test_pooling_settings_of_different_lengths_pads_inactive_steps_and_holds_the_goal_counts():
