@@ -2,7 +2,8 @@
 
 Used by vbcom/evaluation/, play.py and tests: `set_eval_mode` pins every robot to one terrain level
 (and optionally one terrain type), `clear_eval_mode` returns to training, `pop_episode_metrics` hands
-out the recorded episodes, `place_robots` puts robots at chosen poses mid-episode.
+out the recorded episodes, `place_robots` puts robots at chosen poses mid-episode, `near_feature` says
+which robots have a gap, hurdle or obstacle within reach (where in a course the composite's handovers fall).
 
 A mixin rather than a helper object: these are public methods of the env (legged_gym style) acting
 on its tiles, metrics and backend. It reads `terrain`, `metrics`, `commands`, `backend`, `model`,
@@ -19,7 +20,8 @@ from envs.terrain.curriculum import nearest_row
 
 
 class EvalHooksMixin:
-    """`set_eval_mode`, `clear_eval_mode`, `pop_episode_metrics` and `place_robots` of `ParkourEnv`."""
+    """`set_eval_mode`, `clear_eval_mode`, `pop_episode_metrics`, `place_robots` and `near_feature` of
+    `ParkourEnv`."""
 
     def set_eval_mode(self, level: float = 1.0, terrain_type: str | list[str] | None = None,
                       record_episodes: bool = True) -> None:
@@ -81,3 +83,16 @@ class EvalHooksMixin:
         self.obstacles.clear(ids)
         self.last_joint_vel[ids] = 0.0
         self._read_state()
+
+    def near_feature(self, reach: float = 0.5, min_height: float = 0.05, points: int = 11) -> torch.Tensor:
+        """(N,) bool: the world surface (static terrain and late obstacles) differs from the robot's course
+        floor by more than `min_height` m somewhere within `reach` m of its base in x and y (a square of
+        `points` x `points` samples): the robot is at a gap, hurdle or obstacle, approaching, on or leaving it."""
+        if reach <= 0 or min_height <= 0 or points < 2:
+            raise ValueError(f"near_feature needs reach > 0 m, min_height > 0 m and points >= 2, got reach={reach}, "
+                             f"min_height={min_height}, points={points}")
+        offsets = torch.linspace(-reach, reach, points, device=self.device)
+        grid = torch.stack(torch.meshgrid(offsets, offsets, indexing="ij"), dim=-1).reshape(-1, 2)
+        xy = self.base_pos[:, None, :2].to(torch.float32) + grid[None]
+        heights = self._physical_heights(xy)  # (N, points^2)
+        return ((heights - self.floor_z[:, None]).abs() > min_height).any(dim=1)

@@ -28,9 +28,12 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
     # how VB-Com used its policies: the CSV's per-setting values (one terrain, noise type and repeat per
     # level here) are the switching table's rows; single policies have none
     assert "## VB-Com switching" in table and "| To Blind by G_th(%) |" in table
+    assert "| Switches at Features(%) | Steps at Features(%) | Fall Hazard after Switch(x) |" in table
     for r in rows:
         share = float(r["vision_steps"])
         assert (0.0 <= share <= 100.0) if r["method"] == "VB-Com" else np.isnan(share)
+        at_features = float(r["steps_at_features"])  # recorded with VB-Com's trace only
+        assert (0.0 <= at_features <= 100.0) if r["method"] == "VB-Com" else np.isnan(at_features)
         if r["method"] == "VB-Com":
             level = "0% noise" if r["level"] == "0.0" else "100% noise"
             assert f"| {level} | VB-Com | {share:.2f} ± 0.00 | {float(r['switches_per_episode']):.2f} ± 0.00 |" in table

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from vbcom.evaluation.switch_stats import pooled_switch_stats, switch_causes, switch_stats
+from vbcom.evaluation.switch_stats import handover_timing, pooled_switch_stats, switch_causes, switch_stats
 
 T, F = True, False
 
@@ -68,3 +68,52 @@ def test_switch_causes_classify_each_switch_to_blind_by_the_estimates_at_its_ste
     never = switch_causes({"use_vision": np.ones((2, 1)), "active": np.ones((2, 1), bool), "g_b": np.zeros((2, 1)),
                            "g_v_smooth": np.zeros((2, 1)), "g_th": np.zeros((2, 1))})
     assert never["to_blind"] == 0 and math.isnan(never["by_threshold"])
+
+
+def _timing_trace():
+    """Robot 0: V V B B V V, all active, at a feature on steps 1-2, fails on its last step (5): switches at
+    step 2 (at a feature) and step 4. Robot 1: V V V V then inactive; its 'feature' steps 4-5 are after its
+    episode and must not count."""
+    use_vision = np.array([[1, 1], [1, 1], [0, 1], [0, 1], [1, 1], [1, 1]], dtype=float)
+    active = np.array([[T, T], [T, T], [T, T], [T, T], [T, F], [T, F]])
+    at_feature = np.array([[F, F], [T, F], [T, F], [F, F], [F, T], [F, T]])
+    return {"use_vision": use_vision, "active": active, "at_feature": at_feature}, np.array([T, F])
+
+
+def test_handover_timing_counted_by_hand():
+    trace, failed = _timing_trace()
+    # window 2: the fall (robot 0, step 5) is "soon" from steps 4 and 5: 2 of the 10 active steps; of the
+    # two switch steps (2, 4) one: hazard (1/2) / (2/10) = 2.5
+    out = handover_timing(trace, failed, window=2)
+    assert out["switches_at_features"] == pytest.approx(50.0)
+    assert out["steps_at_features"] == pytest.approx(100 * 2 / 10)
+    assert out["fall_hazard_after_switch"] == pytest.approx(2.5)
+    # window 50: every step of robot 0 (6 of 10) is within 50 steps of its fall, both switches too: 1 / 0.6
+    assert handover_timing(trace, failed)["fall_hazard_after_switch"] == pytest.approx(1 / 0.6)
+
+
+def test_handover_timing_without_features_failures_or_switches_is_nan():
+    trace, failed = _timing_trace()
+    no_features = {k: v for k, v in trace.items() if k != "at_feature"}
+    out = handover_timing(no_features, failed, window=2)
+    assert math.isnan(out["switches_at_features"]) and math.isnan(out["steps_at_features"])
+    assert out["fall_hazard_after_switch"] == pytest.approx(2.5)  # needs no feature flag
+    assert math.isnan(handover_timing(trace, np.array([F, F]))["fall_hazard_after_switch"])
+    steady = {**trace, "use_vision": np.ones((6, 2))}
+    out = handover_timing(steady, failed)
+    assert math.isnan(out["switches_at_features"]) and math.isnan(out["fall_hazard_after_switch"])
+    assert out["steps_at_features"] == pytest.approx(20.0)
+    with pytest.raises(ValueError, match="window must be >= 1"):
+        handover_timing(trace, failed, window=0)
+
+
+def test_pooled_feature_shares_need_the_flag_in_every_setting():
+    trace, failed = _timing_trace()
+    est = _estimates(6, [0.5] * 6)
+    est = {k: np.repeat(v, 2, axis=1) for k, v in est.items()}
+    with_flag = {**trace, **est}
+    without = {k: v for k, v in with_flag.items() if k != "at_feature"}
+    both = pooled_switch_stats([with_flag, with_flag], [failed, failed])
+    assert both["switches_at_features"] == pytest.approx(50.0) and both["steps_at_features"] == pytest.approx(20.0)
+    mixed = pooled_switch_stats([with_flag, without], [failed, failed])
+    assert math.isnan(mixed["switches_at_features"]) and math.isnan(mixed["steps_at_features"])

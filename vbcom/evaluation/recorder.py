@@ -4,7 +4,9 @@ Every robot runs exactly one episode: steps after its first `done` (the env auto
 inactive and never counted. Values must be the episode's own, taken before any auto-reset (goals reached
 so far, including a goal reached on the final step). `action_rate` is |a_t - a_{t-1}|^2 of the actions the
 method sent (NaN on an episode's first step, which has no previous action): a smoothness figure, not a
-paper metric, so it goes to results.csv only (`arrays()[ACTION_RATE_KEY]`).
+paper metric, so it goes to results.csv only (`arrays()[ACTION_RATE_KEY]`). With the switching diagnostics
+the trace also keeps `at_feature` when the probe gives it: the robot was at a terrain feature when its
+action was chosen (`ParkourEnv.near_feature`).
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import numpy as np
 import torch
 
 TRACE_KEYS = ("g_v", "g_b", "g_v_smooth", "g_th", "use_vision")
+FEATURE_KEY = "at_feature"  # trace key of the per-step terrain-feature flag (optional)
 ACTION_RATE_KEY = "mean_action_rate"  # (N,) in arrays(): not an input of vbcom.metrics
 
 
@@ -29,9 +32,10 @@ class SettingRecorder:
     def all_done(self) -> bool:
         return not bool(self.alive.any())
 
-    def step(self, reward, goals, collision, speed, done, failed, diagnostics=None, actions=None) -> None:
+    def step(self, reward, goals, collision, speed, done, failed, diagnostics=None, actions=None,
+             at_feature=None) -> None:
         """One policy step for all robots: (N,) tensors; `failed` marks episodes ending by failure now;
-        `actions` (N, A) the actions sent on this step."""
+        `actions` (N, A) the actions sent on this step; `at_feature` (N,) bool, kept with the diagnostics."""
         active = self.alive.clone()
         if actions is not None:
             actions = actions.detach().float()
@@ -49,6 +53,8 @@ class SettingRecorder:
         if diagnostics is not None:
             for key in TRACE_KEYS:
                 self._trace[key].append(diagnostics[key].detach().reshape(-1).float().clone())
+            if at_feature is not None:
+                self._trace.setdefault(FEATURE_KEY, []).append(at_feature.detach().reshape(-1).bool().clone())
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The recorded (S, N) arrays and `failed` (N,), as vbcom.metrics.setting_metrics expects them."""
@@ -78,7 +84,9 @@ class SettingRecorder:
         """(S, N) arrays of the switching diagnostics (VB-Com only), else None."""
         if not self._trace["g_v"]:
             return None
-        out = {k: torch.stack(v).cpu().numpy() for k, v in self._trace.items()}
+        out = {k: torch.stack(v).cpu().numpy() for k, v in self._trace.items() if v}
+        if FEATURE_KEY in out and out[FEATURE_KEY].shape != out["g_v"].shape:
+            raise RuntimeError("at_feature was given on some steps only; give it on every step or never")
         out["active"] = torch.stack(self._steps["active"]).cpu().numpy().astype(bool)
         return out
 

@@ -84,15 +84,19 @@ def reseed(env, seed: int) -> None:
 
 
 class StepProbe:
-    """The episode's own per-step values around one `env.step` (before the auto-reset of done robots)."""
+    """The episode's own per-step values around one `env.step` (before the auto-reset of done robots).
+    With `features`, also whether each robot is at a terrain feature when its action is chosen
+    (`env.near_feature`: for the switching table's handover timing; VB-Com only)."""
 
-    def __init__(self, env):
+    def __init__(self, env, features: bool = False):
         self.env = env
+        self.features = features
 
     def before(self) -> None:
         m = self.env.metrics
         self.collisions = m.collision_steps.clone()
         self.speed_sum = m.speed_sum.clone()
+        self.at_feature = self.env.near_feature() if self.features else None
 
     def after(self, rewards, dones, extras) -> dict:
         env, m = self.env, self.env.metrics
@@ -108,7 +112,8 @@ class StepProbe:
             goals[ids] = ep["goals_reached"].to(goals.dtype)
             failed[ids] = ep["fell"].bool()
         return {"reward": rewards, "goals": goals, "collision": (collisions - self.collisions) > 0,
-                "speed": speed_sum - self.speed_sum, "done": dones.bool(), "failed": failed}
+                "speed": speed_sum - self.speed_sum, "done": dones.bool(), "failed": failed,
+                "at_feature": self.at_feature}
 
 
 def run_setting(env, method, cfg: EvalCfg, terrain: str | list[str], noise: str, level: float,
@@ -121,7 +126,7 @@ def run_setting(env, method, cfg: EvalCfg, terrain: str | list[str], noise: str,
     method.reset(None)
     obs = env.get_observations()
     rec = SettingRecorder(env.num_envs, env.device)
-    probe = StepProbe(env)
+    probe = StepProbe(env, features=method.diagnostics() is not None)
     for step in range(env.max_episode_length + 1):
         actions = method.act(obs)
         probe.before()

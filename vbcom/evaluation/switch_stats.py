@@ -15,19 +15,30 @@ Inputs (numpy): `use_vision` (S, N) bool, the action sent at each step was the v
 `switch_causes` says which half of the rule sent the composite to blind, from the trace's estimates at each
 switch step: the comparison (G_b at or above the smoothed G_v: the estimators prefer blind) or the threshold
 alone (G_b below G_th: a sudden fall of G_b, the collisions the paper's threshold is for). `trace_switch_stats`
-adds its threshold share to the three above as "switches to blind by G_th (%)": the switching table's
-last column.
+adds its threshold share to the three above as "switches to blind by G_th (%)".
+
+`handover_timing` says when the switches come: the share of them made at a terrain feature (the trace's
+`at_feature`, recorded by the evaluation runner from `ParkourEnv.near_feature`: a gap, hurdle or obstacle
+within 0.5 m of the base) next to the share of all active steps spent there, and the fall hazard after a
+switch: P(the episode fails within `FALL_WINDOW` steps after a switch step) / P(it fails within
+`FALL_WINDOW` steps after any active step). 1 means a switch is followed by a fall no more often than any
+step is; above 1, handovers precede falls. NaN without a switch, without a failure, or (feature shares)
+without `at_feature` in the trace.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from vbcom.evaluation.recorder import pad_steps
+from vbcom.evaluation.recorder import FEATURE_KEY, pad_steps
 
-SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision", "blind_by_threshold")
+SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision", "blind_by_threshold",
+                "switches_at_features", "steps_at_features", "fall_hazard_after_switch")
 SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
-                 "fails_under_vision": "Fails under Vision(%)", "blind_by_threshold": "To Blind by G_th(%)"}
+                 "fails_under_vision": "Fails under Vision(%)", "blind_by_threshold": "To Blind by G_th(%)",
+                 "switches_at_features": "Switches at Features(%)", "steps_at_features": "Steps at Features(%)",
+                 "fall_hazard_after_switch": "Fall Hazard after Switch(x)"}
 TRACE_INPUTS = ("use_vision", "active", "g_b", "g_v_smooth", "g_th")  # what trace_switch_stats reads
+FALL_WINDOW = 50  # steps after a switch in which a fall counts against it (1 s at the shipped 50 Hz policy)
 
 
 def switch_stats(use_vision, active, failed) -> dict[str, float]:
@@ -54,13 +65,42 @@ def trace_switch_stats(trace: dict, failed) -> dict[str, float]:
     (%) of its switches to blind made by the threshold alone (`switch_causes`; NaN without such a switch)."""
     out = switch_stats(np.asarray(trace["use_vision"]) > 0.5, trace["active"], failed)
     out["blind_by_threshold"] = 100.0 * switch_causes(trace)["by_threshold"]
+    out.update(handover_timing(trace, failed))
+    return out
+
+
+def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str, float]:
+    """switches_at_features, steps_at_features (%) and fall_hazard_after_switch (x) of one trace (module
+    docstring). A switch is counted at the step whose choice differs from the step before (both active)."""
+    use_vision = np.asarray(trace["use_vision"]) > 0.5
+    active = np.asarray(trace["active"], dtype=bool)
+    failed = np.asarray(failed, dtype=bool)
+    if window < 1:
+        raise ValueError(f"window must be >= 1 step, got {window}")
+    switch = np.zeros_like(active)
+    switch[1:] = (use_vision[1:] != use_vision[:-1]) & active[1:] & active[:-1]
+    nan = float("nan")
+    out = {"switches_at_features": nan, "steps_at_features": nan, "fall_hazard_after_switch": nan}
+    if FEATURE_KEY in trace:
+        at = np.asarray(trace[FEATURE_KEY], dtype=bool)
+        out["steps_at_features"] = float(100.0 * (at & active).sum() / max(active.sum(), 1))
+        if switch.any():
+            out["switches_at_features"] = float(100.0 * (at & switch).sum() / switch.sum())
+    last = active.sum(axis=0) - 1  # an episode's active steps are its first ones
+    fall_step = np.where(failed, last, -1)  # -1: never fails
+    ahead = fall_step[None, :] - np.arange(active.shape[0])[:, None]
+    soon = failed[None, :] & (ahead >= 0) & (ahead < window)  # fails within `window` steps from this one
+    base = soon[active].mean() if active.any() else 0.0
+    if switch.any() and base > 0:
+        out["fall_hazard_after_switch"] = float(soon[switch].mean() / base)
     return out
 
 
 def pooled_switch_stats(traces: list[dict], failed: list[np.ndarray]) -> dict[str, float]:
     """`trace_switch_stats` over the episodes of several settings (traces of different lengths padded inactive)."""
     steps = max(np.asarray(t["use_vision"]).shape[0] for t in traces)
-    merged = {k: np.concatenate([pad_steps(np.asarray(t[k]), steps) for t in traces], axis=1) for k in TRACE_INPUTS}
+    keys = TRACE_INPUTS + ((FEATURE_KEY,) if all(FEATURE_KEY in t for t in traces) else ())
+    merged = {k: np.concatenate([pad_steps(np.asarray(t[k]), steps) for t in traces], axis=1) for k in keys}
     return trace_switch_stats(merged, np.concatenate(failed))
 
 
