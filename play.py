@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noisy", help="Noisy Perceptive baseline checkpoint")
     p.add_argument("--robot", default="g1", help="whose shipped checkpoints to load when no path is given (g1)")
     p.add_argument("--cfg", default=str(DEFAULT_CFG), help="evaluation protocol YAML (cfg/eval/*.yaml)")
-    p.add_argument("--methods", help="comma list of vbcom, vision, blind, noisy")
+    p.add_argument("--methods", help="comma list of vbcom, vision, blind, noisy, alternating (a control: vision "
+                   "and blind handed over every --period steps)")
     p.add_argument("--noise", help="comma list of noise types")
     p.add_argument("--levels", help="comma list of noise levels in [0, 1]")
     p.add_argument("--terrains", help="comma list of gap, hurdle, obstacle, flat")
@@ -79,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-joint-speed", type=float, help="VB-Com joint-speed guard, rad/s")
     p.add_argument("--hold", choices=["both", "blind"], help="which switches hold for the period T: both "
                    "(default) or only a switch to blind (vbcom/switching.py)")
-    p.add_argument("--period", type=int, metavar="STEPS", help="steps a VB-Com switch holds (default: the "
-                   "estimators' period T stored in the vision checkpoint, 50 steps = 1 s for the shipped files)")
+    p.add_argument("--period", type=int, metavar="STEPS", help="steps a VB-Com switch holds, and the phase of "
+                   "the alternating control (default: the estimators' period T stored in the vision checkpoint, "
+                   "50 steps = 1 s for the shipped files)")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
@@ -193,7 +195,8 @@ def method_specs(cfg, args) -> list:
         return [MethodSpec("vbcom", label=label, rule=_rule(args),
                            checkpoints={"vision": load_policy(v), "blind": load_policy(b)})
                 for label, v, b in args.variant]
-    return [MethodSpec(kind, rule=_rule(args) if kind == "vbcom" else {}) for kind in cfg.methods]
+    rules = {"vbcom": _rule(args), "alternating": {"period": args.period} if args.period is not None else {}}
+    return [MethodSpec(kind, rule=rules.get(kind, {})) for kind in cfg.methods]
 
 
 def estimator_runs(specs: list) -> dict:
@@ -276,7 +279,8 @@ def _main(argv=None) -> dict:
             cfg = load_eval_cfg(args.cfg, {**overrides, "methods": kept}, sources)
     rule = _rule(args)
     uses_rule = args.export or (not measuring and ("vbcom" in cfg.methods or cfg.ablation != "none"))
-    if rule and not uses_rule:
+    schedule = not measuring and "alternating" in cfg.methods and set(rule) <= {"period"}  # --period only
+    if rule and not uses_rule and not schedule:
         rule_flags = [RULE_FLAGS[key] for key in rule]
         raise ValueError(f"{', '.join(rule_flags)} set VB-Com's switching rule, which this run does not use "
                          f"({measuring or 'methods ' + ', '.join(cfg.methods)}); add vbcom to --methods or drop them")

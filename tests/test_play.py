@@ -98,7 +98,7 @@ def test_exported_composite_matches_on_a_real_rollout(checkpoints, tmp_path):
 
 
 @pytest.mark.parametrize("flag, value, message", [
-    ("--methods", "vbcom,telepathy", "unknown method 'telepathy'; valid methods: \\['vbcom', 'vision', 'blind', 'noisy'\\]"),
+    ("--methods", "vbcom,telepathy", "unknown method 'telepathy'; valid methods: \\['vbcom', 'vision', 'blind', 'noisy', 'alternating'\\]"),
     ("--noise", "fog", "unknown noise type 'fog'; valid noise types: \\['floating', 'forward', 'gaussian', 'lateral', 'zero'\\]"),
     ("--levels", "0,1.5", "noise level 1.5 is outside \\[0, 1\\]"),
     ("--terrains", "stairs", "unknown terrain 'stairs'; valid terrains"),

@@ -96,7 +96,7 @@ def pick_trace(results: list[SettingResult], steps: int) -> Optional[tuple[dict,
     around a collision met under the vision policy and answered by a switch to blind, preferring an
     episode that then recovered (collision_responses). Without such an event: the episode with the most
     switches, from shortly before its first switch to blind. None when no VB-Com trace was recorded."""
-    runs = [r for r in results if r.trace is not None]
+    runs = [r for r in results if r.trace is not None and r.kind == "vbcom"]  # not the alternating control
     if not runs:
         return None
     top = max(r.level or 0.0 for r in runs)

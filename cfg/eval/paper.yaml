@@ -1,6 +1,6 @@
 # The paper's evaluation protocol (EvalCfg, vbcom/evaluation/protocol.py): 10 episodes x 3 terrains x 3
 # repeats at the maximum terrain level, per method and noise level (0, 30, 70, 100 %).
-methods: [vbcom, vision, blind, noisy]   # valid: vbcom, vision, blind, noisy (noisy needs --noisy CKPT)
+methods: [vbcom, vision, blind, noisy]   # valid: vbcom, vision, blind, noisy (needs --noisy CKPT), alternating
 noises: [gaussian, forward, lateral, floating, zero]  # valid: the envs.perception noise registry
 levels: [0.0, 0.3, 0.7, 1.0]             # noise levels in [0, 1]
 terrains: [gap, hurdle, obstacle]        # valid: gap, hurdle, obstacle, flat

@@ -8,7 +8,7 @@
 # (cfg/eval/paper*.yaml) then confirm a shipped set, since the quick check chose it.
 # Every key left out is EvalCfg's default (vbcom/evaluation/protocol.py), which is the paper's protocol as
 # cfg/eval/paper.yaml writes it out: courses, episodes, repeats, command and seed.
-methods: [vbcom, vision]                 # valid: vbcom, vision, blind, noisy (noisy needs --noisy CKPT)
+methods: [vbcom, vision]                 # valid: vbcom, vision, blind, noisy (needs --noisy CKPT), alternating
 # forward hides what lies ahead; floating (the map 1 m up or down) costs Vision the most goals in Table I
 # (15.4 % at TL 1, 100 %). Each setting is its own batch on the same courses, so the forward rows are the
 # same with or without floating (the quick checks up to 2026-12-21, tenth session, ran forward only).

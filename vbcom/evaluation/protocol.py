@@ -16,7 +16,7 @@ from typing import Optional
 from envs.perception.noises import NOISES
 from robots.configclass import from_dict, load_yaml
 
-METHOD_KINDS = ("vbcom", "vision", "blind", "noisy")  # what each needs: see vbcom.evaluation.methods
+METHOD_KINDS = ("vbcom", "vision", "blind", "noisy", "alternating")  # what each needs: see vbcom.evaluation.methods
 EVAL_TERRAINS = ("gap", "hurdle", "obstacle", "flat")
 ABLATIONS = ("none", "alpha", "period")
 BATCHES = ("terrains_repeats", "setting")

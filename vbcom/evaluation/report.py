@@ -150,7 +150,7 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
     switching = switching_table(results)
     if switching is not None:
         parts += [f"## VB-Com switching ({pooled})", "",
-                  "Not in the paper's tables: the share of steps acted by the vision policy, the switches per "
+                  "Not in the paper's tables (and the alternating control's rows, when it ran): the share of steps acted by the vision policy, the switches per "
                   "episode, of the failed episodes the share whose last step the vision policy acted, and of "
                   "the switches to blind the share made by the threshold alone (G_b <= G_th while still below "
                   "the smoothed G_v; the rest by the comparison); then when the switches come: the share of them "
