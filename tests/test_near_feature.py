@@ -5,8 +5,14 @@ from __future__ import annotations
 import pytest
 import torch
 
+import robots
 from envs.parkour_env import ParkourEnv
-from test_env import g1, quiet_cfg  # noqa: F401  (g1 is a fixture)
+from test_env import quiet_cfg
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return robots.load("g1")
 
 
 def _course_line(env, robot: int):
@@ -27,7 +33,7 @@ def _first_feature_edge(xs, h):
 
 
 @pytest.mark.parametrize("terrain", ["gap", "hurdle"])
-def test_near_feature_is_true_within_half_a_metre_of_the_first_feature_only(g1, terrain):  # noqa: F811
+def test_near_feature_is_true_within_half_a_metre_of_the_first_feature_only(g1, terrain):
     env = ParkourEnv(quiet_cfg(), g1, num_envs=3, seed=0)
     env.set_eval_mode(level=1.0, terrain_type=terrain)
     xs, y, h = _course_line(env, 0)
@@ -44,7 +50,7 @@ def test_near_feature_is_true_within_half_a_metre_of_the_first_feature_only(g1, 
     assert env.near_feature(reach=0.2).tolist() == [False, False, True]
 
 
-def test_near_feature_rejects_bad_arguments(g1):  # noqa: F811
+def test_near_feature_rejects_bad_arguments(g1):
     env = ParkourEnv(quiet_cfg(), g1, num_envs=1, seed=0)
     with pytest.raises(ValueError, match="reach > 0"):
         env.near_feature(reach=0.0)
