@@ -4,8 +4,9 @@ Kinds and the checkpoints they need (roles): vbcom (vision + blind, composed by 
 (vision), blind (blind), noisy (noisy: the Noisy Perceptive baseline, a vision policy trained with the
 evaluation noises in a curriculum), alternating (vision + blind: not in the paper, a control for VB-Com
 that hands over on a fixed schedule whatever the estimates say, so a table shows what handovers cost by
-themselves next to what the switching rule's timing costs). A `MethodSpec` names one evaluated variant (a label in the tables,
-its kind, switching options for vbcom, and optionally its own checkpoints, for the period ablation).
+themselves next to what the switching rule's timing costs). A `MethodSpec` names one evaluated variant (a
+label in the tables, its kind, switching options for vbcom, and optionally its own checkpoints, for the
+period ablation).
 """
 from __future__ import annotations
 

@@ -150,12 +150,13 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
     switching = switching_table(results)
     if switching is not None:
         parts += [f"## VB-Com switching ({pooled})", "",
-                  "Not in the paper's tables (and the alternating control's rows, when it ran): the share of steps acted by the vision policy, the switches per "
-                  "episode, of the failed episodes the share whose last step the vision policy acted, and of "
-                  "the switches to blind the share made by the threshold alone (G_b <= G_th while still below "
-                  "the smoothed G_v; the rest by the comparison); then when the switches come: the share of them "
-                  "made with a gap, hurdle or obstacle within 0.5 m of the base, next to the share of all steps "
-                  "spent there, and how much likelier a fall within 1 s (50 steps) is after a switch than after "
+                  "Not in the paper's tables (with the alternating control's rows when it ran): the share of "
+                  "steps acted by the vision policy, the switches per episode, of the failed episodes the share "
+                  "whose last step the vision policy acted, and of the switches to blind the share made by the "
+                  "threshold alone (G_b <= G_th while still below the smoothed G_v; the rest by the comparison); "
+                  "then when the switches come: the share of them made with a gap, hurdle or obstacle within "
+                  "0.5 m of the base, next to the share of all steps spent there, and how much likelier a fall "
+                  "within 1 s (50 steps) is after a switch than after "
                   "any step (1 = no likelier) (vbcom/evaluation/switch_stats.py).", "", switching, ""]
     rows = per_setting_rows(results, num_goals)
     summary = grouped_metrics(results, lambda r: (r.label, r.noise, r.level), num_goals)
