@@ -11,12 +11,21 @@ on its tiles, metrics and backend. It reads `terrain`, `metrics`, `commands`, `b
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
 from envs.parkour_resets import ids_tensor
 from envs.parkour_state import yaw_quat
 from envs.terrain.curriculum import nearest_row
+
+
+@functools.lru_cache(maxsize=8)
+def _square(reach: float, points: int, device: str) -> torch.Tensor:
+    """(points^2, 2) x, y offsets of a square grid from -reach to reach: built once, not every step."""
+    offsets = torch.linspace(-reach, reach, points, device=device)
+    return torch.stack(torch.meshgrid(offsets, offsets, indexing="ij"), dim=-1).reshape(-1, 2)
 
 
 class EvalHooksMixin:
@@ -91,8 +100,6 @@ class EvalHooksMixin:
         if reach <= 0 or min_height <= 0 or points < 2:
             raise ValueError(f"near_feature needs reach > 0 m, min_height > 0 m and points >= 2, got reach={reach}, "
                              f"min_height={min_height}, points={points}")
-        offsets = torch.linspace(-reach, reach, points, device=self.device)
-        grid = torch.stack(torch.meshgrid(offsets, offsets, indexing="ij"), dim=-1).reshape(-1, 2)
-        xy = self.base_pos[:, None, :2].to(torch.float32) + grid[None]
+        xy = self.base_pos[:, None, :2].to(torch.float32) + _square(reach, points, str(self.device))[None]
         heights = self._physical_heights(xy)  # (N, points^2)
         return ((heights - self.floor_z[:, None]).abs() > min_height).any(dim=1)

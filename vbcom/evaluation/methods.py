@@ -96,7 +96,8 @@ class AlternatingMethod:
         self.vision, self.blind, self.period = vision, blind, int(period)
         self.steps = torch.zeros(num_envs, dtype=torch.long)  # steps of the current episode so far
         zeros = torch.zeros(num_envs)
-        self._diagnostics = {"g_v": zeros, "g_b": zeros, "g_v_smooth": zeros, "g_th": torch.full_like(zeros, -math.inf),
+        self._no_threshold = torch.full_like(zeros, -math.inf)  # G_th of every step: the schedule has none
+        self._diagnostics = {"g_v": zeros, "g_b": zeros, "g_v_smooth": zeros, "g_th": self._no_threshold,
                              "use_vision": torch.ones(num_envs, dtype=torch.bool),
                              "switched": torch.zeros(num_envs, dtype=torch.bool)}
 
@@ -108,7 +109,7 @@ class AlternatingMethod:
         a_b = self.blind.actor(proprio, history, heightmap)
         g_v = self.vision.return_estimator(history).reshape(-1)
         self._diagnostics = {"g_v": g_v, "g_b": self.blind.return_estimator(history).reshape(-1), "g_v_smooth": g_v,
-                             "g_th": torch.full_like(g_v, -math.inf), "use_vision": use_vision,
+                             "g_th": self._no_threshold, "use_vision": use_vision,
                              "switched": (self.steps > 0) & (self.steps % self.period == 0)}
         self.steps += 1
         return torch.where(use_vision.unsqueeze(1), a_v, a_b)

@@ -84,7 +84,7 @@ class SettingRecorder:
         """(S, N) arrays of the switching diagnostics (VB-Com only), else None."""
         if not self._trace["g_v"]:
             return None
-        out = {k: torch.stack(v).cpu().numpy() for k, v in self._trace.items() if v}
+        out = {k: torch.stack(v).cpu().numpy() for k, v in self._trace.items()}
         if FEATURE_KEY in out and out[FEATURE_KEY].shape != out["g_v"].shape:
             raise RuntimeError("at_feature was given on some steps only; give it on every step or never")
         out["active"] = torch.stack(self._steps["active"]).cpu().numpy().astype(bool)

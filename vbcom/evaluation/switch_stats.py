@@ -41,6 +41,14 @@ TRACE_INPUTS = ("use_vision", "active", "g_b", "g_v_smooth", "g_th")  # what tra
 FALL_WINDOW = 50  # steps after a switch in which a fall counts against it (1 s at the shipped 50 Hz policy)
 
 
+def switch_steps(use_vision: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """(S, N) bool: the acting policy at this step differs from the step before, both in the episode (a
+    switch is counted at the step whose choice is new; never at step 0)."""
+    switch = np.zeros_like(active, dtype=bool)
+    switch[1:] = (use_vision[1:] != use_vision[:-1]) & active[1:] & active[:-1]
+    return switch
+
+
 def switch_stats(use_vision, active, failed) -> dict[str, float]:
     use_vision = np.asarray(use_vision, dtype=bool)
     active = np.asarray(active, dtype=bool)
@@ -50,7 +58,7 @@ def switch_stats(use_vision, active, failed) -> dict[str, float]:
     steps = active.sum(axis=0)
     if (steps == 0).any():
         raise ValueError("every episode needs at least one active step")
-    changed = (use_vision[1:] != use_vision[:-1]) & active[1:] & active[:-1]
+    changed = switch_steps(use_vision, active)
     last = steps - 1  # an episode's active steps are its first ones (recorder.SettingRecorder)
     at_end = use_vision[last, np.arange(use_vision.shape[1])]
     return {
@@ -77,8 +85,7 @@ def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str,
     failed = np.asarray(failed, dtype=bool)
     if window < 1:
         raise ValueError(f"window must be >= 1 step, got {window}")
-    switch = np.zeros_like(active)
-    switch[1:] = (use_vision[1:] != use_vision[:-1]) & active[1:] & active[:-1]
+    switch = switch_steps(use_vision, active)
     nan = float("nan")
     out = {"switches_at_features": nan, "steps_at_features": nan, "fall_hazard_after_switch": nan}
     if FEATURE_KEY in trace:
@@ -87,9 +94,9 @@ def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str,
         if switch.any():
             out["switches_at_features"] = float(100.0 * (at & switch).sum() / switch.sum())
     last = active.sum(axis=0) - 1  # an episode's active steps are its first ones
-    fall_step = np.where(failed, last, -1)  # -1: never fails
+    fall_step = np.where(failed, last, -1)  # -1: never fails, so never "ahead"
     ahead = fall_step[None, :] - np.arange(active.shape[0])[:, None]
-    soon = failed[None, :] & (ahead >= 0) & (ahead < window)  # fails within `window` steps from this one
+    soon = (ahead >= 0) & (ahead < window)  # fails within `window` steps from this one
     base = soon[active].mean() if active.any() else 0.0
     if switch.any() and base > 0:
         out["fall_hazard_after_switch"] = float(soon[switch].mean() / base)
@@ -110,9 +117,7 @@ def switch_causes(trace: dict) -> dict[str, float]:
     (G_b < smoothed G_v and G_b <= G_th); the shares are NaN without a switch to blind."""
     use_vision = np.asarray(trace["use_vision"]) > 0.5
     active = np.asarray(trace["active"], dtype=bool)
-    to_blind = use_vision[:-1] & ~use_vision[1:] & active[:-1] & active[1:]
-    steps, robots = np.nonzero(to_blind)
-    steps = steps + 1  # the step whose estimates chose blind
+    steps, robots = np.nonzero(switch_steps(use_vision, active) & ~use_vision)  # the steps that chose blind
     g_b = np.asarray(trace["g_b"])[steps, robots]
     comparison = g_b >= np.asarray(trace["g_v_smooth"])[steps, robots]
     threshold = ~comparison & (g_b <= np.asarray(trace["g_th"])[steps, robots])
