@@ -172,6 +172,13 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     resolved = resolve(args, source["config"] if source is not None else None)
     exp = experiment_from_dict(resolved)
     args.variants = _variants(args, exp, source) if source is not None else None
+    if source is not None and exp.train.handover.enabled:
+        raise ValueError("train.handover with --estimators-only: the frozen policy's estimators learn its own returns; "
+                         "drop --set train.handover.partner")
+    if exp.train.handover.enabled:
+        from vbcom.handover import check_partner
+
+        check_partner(exp.train.handover.partner, exp.run.robot, exp.policy.type)
     if exp.run.device.startswith("cuda"):
         import torch
 

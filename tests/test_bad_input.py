@@ -106,6 +106,8 @@ class _Boom:
     (["--set", "train.update_threads_probe_every=0"], ["update_threads_probe_every must be >= 1, got 0"]),
     (["--set", "train.algorithm.learning_rate=fast"], ["learning_rate: expected a number, got 'fast'"]),
     (["--set", "nonsense"], ["override 'nonsense' must look like key.path=value"]),
+    (["--set", "train.handover.partner_share=1.5"], ["train.handover.partner_share must lie in (0, 1), got 1.5"]),
+    (["--set", "train.handover.mean_partner_steps=0"], ["train.handover.mean_partner_steps must be >= 1, got 0"]),
     (["--action-std", "0"], ["--action-std", "expected a number > 0, got 0"]),
     (["--action-std", "-0.3"], ["--action-std", "expected a number > 0, got -0.3"]),
     (["--action-std", "nan"], ["--action-std", "expected a number > 0, got nan"]),
@@ -145,6 +147,28 @@ def test_init_from_another_robot_or_other_observations(tmp_path, capsys, ckpts, 
     code, lines = _run("train.py", ["--robot", "g1", "--policy", policy, "--run-dir", str(tmp_path / "run"),
                                     "--init-from", str(ckpts[which])], capsys)
     _assert_one_line(code, lines, "train.py", "cannot initialise this run", str(ckpts[which]), fragment)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("policy, which, fragments", [
+    ("vision", "missing", ["train.handover.partner: checkpoint not found"]),
+    ("vision", "garbage", ["train.handover.partner: not a VB-Com checkpoint or truncated"]),
+    ("vision", "h1_vision", ["is a h1 policy; this run trains g1"]),
+    ("blind", "g1_vision", ["reads a heightmap, which a blind run's env does not compute", "partners of a blind run: blind"]),
+])
+def test_handover_partner_that_cannot_drive_this_run(tmp_path, capsys, ckpts, policy, which, fragments):
+    argv = ["--robot", "g1", "--policy", policy, "--run-dir", str(tmp_path / "run"),
+            "--set", f"train.handover.partner={ckpts[which]}"]
+    code, lines = _run("train.py", argv, capsys)
+    _assert_one_line(code, lines, "train.py", *fragments)
+    assert not (tmp_path / "run").exists()
+
+
+def test_handover_with_estimators_only_is_refused(tmp_path, capsys, ckpts):
+    argv = [*TRAIN, "--run-dir", str(tmp_path / "run"), "--init-from", str(ckpts["g1_vision"]), "--estimators-only",
+            "50", "--set", f"train.handover.partner={ckpts['g1_blind']}"]
+    code, lines = _run("train.py", argv, capsys)
+    _assert_one_line(code, lines, "train.py", "train.handover with --estimators-only", "drop --set train.handover.partner")
     assert not (tmp_path / "run").exists()
 
 

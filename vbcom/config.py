@@ -128,6 +128,26 @@ class SymmetryCfg:
 
 
 @dataclass
+class HandoverCfg:
+    """Handover training (not in the paper; vbcom/handover.py): a frozen partner policy drives random stretches
+    of the learner's episodes, so that the learner meets the states it is handed at play time."""
+
+    partner: str | None = None  # checkpoint of the partner (same robot); None: off
+    partner_share: float = 0.3  # expected share of the env steps the partner drives
+    mean_partner_steps: int = 50  # mean length of a partner stretch (steps; geometric)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.partner_share < 1.0:
+            raise ValueError(f"train.handover.partner_share must lie in (0, 1), got {self.partner_share}")
+        if self.mean_partner_steps < 1:
+            raise ValueError(f"train.handover.mean_partner_steps must be >= 1, got {self.mean_partner_steps}")
+
+    @property
+    def enabled(self) -> bool:
+        return self.partner is not None
+
+
+@dataclass
 class TrainCfg:
     """Runner settings (cfg/train/base.yaml)."""
 
@@ -146,6 +166,7 @@ class TrainCfg:
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
     estimators: EstimatorCfg = field(default_factory=EstimatorCfg)
     symmetry: SymmetryCfg = field(default_factory=SymmetryCfg)
+    handover: HandoverCfg = field(default_factory=HandoverCfg)
 
     def __post_init__(self) -> None:
         for name in ("num_steps_per_env", "save_interval", "max_iterations"):

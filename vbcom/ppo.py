@@ -46,6 +46,7 @@ from tensordict import TensorDict
 from rsl_rl.algorithms import PPO
 from rsl_rl.utils import reduce_gradients_in_buckets, resolve_optimizer
 
+from vbcom.handover import HandoverPartner, learner_advantages
 from vbcom.networks import HISTORY, VELOCITY_ESTIMATE, ObsDims, ReturnEstimator, VBComActor, build_networks
 from vbcom.return_targets import compute_return_targets
 from vbcom.return_window import ReturnWindow
@@ -87,11 +88,18 @@ class VBComPPO(PPO):
         update_threads: int | str = 0,
         update_threads_probe_every: int = 50,
         augment_estimators: bool = True,
+        handover: HandoverPartner | None = None,
         optimizer: str = "adam",
         learning_rate: float = 1e-3,
         **ppo_kwargs,
     ) -> None:
         super().__init__(actor, critic, storage, optimizer=optimizer, learning_rate=learning_rate, **ppo_kwargs)
+        if handover is not None and (self.normalize_advantage_per_mini_batch or beyond_rollout != "carry"):
+            raise ValueError("train.handover needs train.algorithm.normalize_advantage_per_mini_batch false and "
+                             f"train.estimators.beyond_rollout carry (got {self.normalize_advantage_per_mini_batch}, "
+                             f"{beyond_rollout}): the partner's steps are masked in the whole-rollout normalisation "
+                             "and in the carried return windows")
+        self.handover = handover
         # PPO's optimiser: policy and critic only (the velocity estimator has its own).
         self.optimizer = make_optimizer(optimizer, chain(self.actor.policy_parameters(), self.critic.parameters()),
                                         learning_rate)
@@ -115,6 +123,8 @@ class VBComPPO(PPO):
         self._step_velocity: torch.Tensor | None = None  # estimate of the last act(), stored by process_env_step
         self.raw_rewards = torch.zeros(steps, envs, device=self.device)
         self.return_targets = torch.zeros(steps, envs, device=self.device)
+        self.partner_steps = torch.zeros(steps, envs, dtype=torch.bool, device=self.device)  # handover partner drove
+        self._step_partner: torch.Tensor | None = None
         # carry: the window's steps across iterations; the estimator's batch is (return_history, return_targets)
         self.return_window = ReturnWindow(return_target, switch_period, steps, envs,
                                           storage.observations[HISTORY].shape[-1], return_lambda, self.gamma,
@@ -122,13 +132,17 @@ class VBComPPO(PPO):
 
     # --- rollout --------------------------------------------------------------------------------
     def act(self, obs: TensorDict) -> torch.Tensor:
-        """rsl-rl's act with the velocity estimate computed once, given to the actor and kept for the update."""
+        """rsl-rl's act with the velocity estimate computed once, given to the actor and kept for the update.
+        With handover training the partner's actions replace the learner's where it drives (vbcom.handover);
+        the storage keeps the learner's sampled actions, which get no policy gradient there."""
         velocity = self.actor.core.velocity_estimator(obs[HISTORY]).detach()
         actor_obs = obs.copy()  # shallow: the env's TensorDict is left as it is
         actor_obs[VELOCITY_ESTIMATE] = velocity
         actions = super().act(actor_obs)
         self.transition.observations = obs  # the storage holds the env's groups only
         self._step_velocity = velocity
+        if self.handover is not None:
+            actions, self._step_partner = self.handover.drive(obs, actions)
         return actions
 
     def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
@@ -144,15 +158,20 @@ class VBComPPO(PPO):
         self.velocity_estimates[step].copy_(self._step_velocity)
         self._step_velocity = None
         self.raw_rewards[step].copy_(rewards.view(-1))
+        if self.handover is not None:
+            self.partner_steps[step].copy_(self._step_partner)
+            self.handover.schedule.advance(dones)
         super().process_env_step(obs, rewards, dones, extras)
 
     def compute_returns(self, obs: TensorDict) -> None:
         """GAE (rsl-rl), then the return-estimator targets from the un-normalised returns G_n = A_n + V_n."""
         super().compute_returns(obs)
         st = self.storage
+        if self.handover is not None:
+            st.advantages = learner_advantages(st.returns, st.values, self.partner_steps)
         if self.return_window is not None:
             self.return_window.push(st.observations[HISTORY], st.returns.squeeze(-1), self.raw_rewards,
-                                    st.dones.squeeze(-1))
+                                    st.dones.squeeze(-1), self.partner_steps if self.handover is not None else None)
             return
         last_values = self.critic(obs).detach().squeeze(-1)
         targets = compute_return_targets(
@@ -190,6 +209,8 @@ class VBComPPO(PPO):
                 del observations[VELOCITY_ESTIMATE]
                 observations[HISTORY] = history
         loss_dict.update(estimator_losses)
+        if self.handover is not None:  # TensorBoard Loss/handover_partner_share: the share the partner drove
+            loss_dict["handover_partner_share"] = self.partner_steps.float().mean().item()
         if kls:  # the adaptive schedule measured them (rsl-rl computes no KL under a fixed schedule)
             loss_dict.update(kl_mean=sum(kls) / len(kls), kl_max=max(kls))
         return loss_dict
@@ -205,6 +226,9 @@ class VBComPPO(PPO):
         the stored rollout's steps with targets cut at its end (truncate / last_value)."""
         if self.return_window is not None:
             history, targets = self.return_window.batch()
+            if self.handover is not None:  # the learner's own returns only (vbcom.handover)
+                free = self.return_window.partner_free().flatten(0, 1)
+                return history.flatten(0, 1)[free], targets.flatten(0, 1)[free].detach()
         else:
             history, targets = self.storage.observations[HISTORY], self.return_targets
         return history.flatten(0, 1), targets.flatten(0, 1).detach()
@@ -313,5 +337,9 @@ class VBComPPO(PPO):
             from vbcom.symmetry import symmetry_cfg
 
             alg_cfg.update(symmetry_cfg=symmetry_cfg(symmetry, env), augment_estimators=symmetry.augment_estimators)
+        handover = cfg["vbcom"].get("handover")
+        if handover is not None and handover.enabled:
+            alg_cfg["handover"] = HandoverPartner(handover.partner, cfg["vbcom"]["robot"], obs, handover.partner_share,
+                                                  handover.mean_partner_steps, device)
         return VBComPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
                         multi_gpu_cfg=cfg["multi_gpu"], **alg_cfg)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import torch
 
+from vbcom.handover import partner_free_windows
 from vbcom.return_targets import compute_return_targets
 
 
@@ -37,14 +38,18 @@ class ReturnWindow:
         self.returns = torch.zeros(cap, n, device=device)
         self.rewards = torch.zeros(cap, n, device=device)
         self.dones = torch.zeros(cap, n, device=device)
+        self.partner = torch.zeros(cap, n, dtype=torch.bool, device=device)  # steps a handover partner drove
         self.count = 0  # steps pushed so far
         self.ready = 0  # steps completed by the last push
         self.targets = torch.zeros(self.steps, n, device=device)
         self.order = torch.zeros(self.steps, dtype=torch.long, device=device)
+        self.free = torch.ones(self.steps, n, dtype=torch.bool, device=device)
 
-    def push(self, history: torch.Tensor, returns: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor) -> int:
+    def push(self, history: torch.Tensor, returns: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor,
+             partner: torch.Tensor | None = None) -> int:
         """Add one rollout (L, N, ...); returns M, the number of steps whose window [t, t + T] became
-        complete with it (M = L once T + L steps were pushed, fewer before). `batch()` hands them out.
+        complete with it (M = L once T + L steps were pushed, fewer before). `batch()` hands them out;
+        `partner_free()` says which of them hold no step of a handover partner (`partner`, (L, N) bool).
 
         Safe under torch.inference_mode (the rollout's mode): everything is copied into buffers made at
         construction, so the update can backpropagate through what `batch()` returns."""
@@ -60,6 +65,7 @@ class ReturnWindow:
         self.returns[slots] = returns
         self.rewards[slots] = rewards
         self.dones[slots] = dones.float()
+        self.partner[slots] = partner.bool() if partner is not None else False
         self.count += length
         held = min(self.count, self.capacity)
         # logical steps 0..held-1 (oldest first); complete now: t <= held - 1 - T; new: the last L of them
@@ -74,8 +80,13 @@ class ReturnWindow:
                                          lam=self.lam, gamma=self.gamma, beyond_rollout="truncate")
         self.targets[: self.ready].copy_(targets[: self.ready])
         self.order[: self.ready].copy_(order[: self.ready])
+        self.free[: self.ready].copy_(partner_free_windows(self.partner[order], dones_w, self.horizon)[: self.ready])
         return self.ready
 
     def batch(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(history (M, N, D), targets (M, N)) of the steps completed by the last push (M may be 0)."""
         return self.history[self.order[: self.ready]], self.targets[: self.ready]
+
+    def partner_free(self) -> torch.Tensor:
+        """(M, N) bool: the steps of `batch()` whose window holds no partner step (all without handovers)."""
+        return self.free[: self.ready]

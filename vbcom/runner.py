@@ -63,7 +63,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
         "logger": train.logger,
         "obs_groups": {"actor": ["proprio", "proprio_history", "heightmap"], "critic": ["critic"]},
         "algorithm": algorithm,
-        "vbcom": {"policy": policy, "symmetry": train.symmetry},
+        "vbcom": {"policy": policy, "symmetry": train.symmetry, "handover": train.handover},
     }
 
 
@@ -204,7 +204,9 @@ class VBComRunner(OnPolicyRunner):
 
     def _rsl_rl_cfg(self, device: str) -> dict:
         """The dict handed to rsl-rl's runner (a subclass may name another algorithm)."""
-        return rsl_rl_cfg(self.train_cfg, self.policy_cfg, device)
+        cfg = rsl_rl_cfg(self.train_cfg, self.policy_cfg, device)
+        cfg["vbcom"]["robot"] = self.resolved["run"]["robot"]  # a handover partner must be of the same robot
+        return cfg
 
     def _write_checkpoint(self, path: Path, iterations_done: int, infos: dict | None) -> None:
         """Every checkpoint of the run, interval or final, is written here."""

@@ -109,3 +109,18 @@ symmetry:
   # (targets: mirrored velocity, the same return): the estimate fed to the policy then mirrors with the
   # state, as the policy's mirrored samples assume. Doubles the estimators' share of the update.
   augment_estimators: true
+
+handover:
+  # Handover training (not in the paper; vbcom/handover.py). At play time VB-Com hands a robot from one
+  # policy to the other mid-stride, most often at a gap, hurdle or obstacle (docs/results: 80 % of the
+  # switches within 0.5 m of one at TL 1), and a fall within 1 s is 1.5-1.7x as likely after a switch as
+  # after any step: each policy was trained only on its own states. With a partner checkpoint (the other
+  # policy of the pair, same robot), the partner drives random stretches of the learner's episodes
+  # (deterministic actions; stretches geometric with mean mean_partner_steps, partner_share of the steps
+  # on average, the owner drawn anew at every episode start). Those steps give the learner no policy
+  # gradient (advantage 0, the others normalised among themselves) and the return estimator skips every
+  # step whose window [t, t + T] holds one; the critic and the velocity estimator learn from all steps.
+  # The episode statistics and the terrain curriculum count the partner's steps too.
+  partner: null             # e.g. checkpoints/g1/blind.pt when training the vision policy
+  partner_share: 0.3
+  mean_partner_steps: 50    # T, the estimators' switch period
