@@ -88,6 +88,9 @@ def test_handover_timing_counted_by_hand():
     assert out["switches_at_features"] == pytest.approx(50.0)
     assert out["steps_at_features"] == pytest.approx(100 * 2 / 10)
     assert out["fall_hazard_after_switch"] == pytest.approx(2.5)
+    # split by direction: step 4 switched to vision and is "soon" (1 / 0.2 = 5), step 2 to blind is not (0)
+    assert out["fall_hazard_to_vision"] == pytest.approx(5.0)
+    assert out["fall_hazard_to_blind"] == 0.0
     # window 50: every step of robot 0 (6 of 10) is within 50 steps of its fall, both switches too: 1 / 0.6
     assert handover_timing(trace, failed)["fall_hazard_after_switch"] == pytest.approx(1 / 0.6)
 
@@ -102,7 +105,11 @@ def test_handover_timing_without_features_failures_or_switches_is_nan():
     steady = {**trace, "use_vision": np.ones((6, 2))}
     out = handover_timing(steady, failed)
     assert math.isnan(out["switches_at_features"]) and math.isnan(out["fall_hazard_after_switch"])
+    assert math.isnan(out["fall_hazard_to_vision"]) and math.isnan(out["fall_hazard_to_blind"])
     assert out["steps_at_features"] == pytest.approx(20.0)
+    to_blind_only = {**trace, "use_vision": np.array([[1, 1], [1, 1], [0, 1], [0, 1], [0, 1], [0, 1]], dtype=float)}
+    out = handover_timing(to_blind_only, failed, window=2)
+    assert math.isnan(out["fall_hazard_to_vision"]) and out["fall_hazard_to_blind"] == 0.0
     with pytest.raises(ValueError, match="window must be >= 1"):
         handover_timing(trace, failed, window=0)
 

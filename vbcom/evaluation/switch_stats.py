@@ -22,8 +22,9 @@ adds its threshold share to the three above as "switches to blind by G_th (%)".
 within 0.5 m of the base) next to the share of all active steps spent there, and the fall hazard after a
 switch: P(the episode fails within `FALL_WINDOW` steps after a switch step) / P(it fails within
 `FALL_WINDOW` steps after any active step). 1 means a switch is followed by a fall no more often than any
-step is; above 1, handovers precede falls. NaN without a switch, without a failure, or (feature shares)
-without `at_feature` in the trace.
+step is; above 1, handovers precede falls. The same ratio for the switches to vision alone and to blind
+alone says which policy takes over badly. NaN without a switch (of that direction), without a failure, or
+(feature shares) without `at_feature` in the trace.
 """
 from __future__ import annotations
 
@@ -32,11 +33,13 @@ import numpy as np
 from vbcom.evaluation.recorder import FEATURE_KEY, pad_steps
 
 SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision", "blind_by_threshold",
-                "switches_at_features", "steps_at_features", "fall_hazard_after_switch")
+                "switches_at_features", "steps_at_features", "fall_hazard_after_switch", "fall_hazard_to_vision",
+                "fall_hazard_to_blind")
 SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
                  "fails_under_vision": "Fails under Vision(%)", "blind_by_threshold": "To Blind by G_th(%)",
                  "switches_at_features": "Switches at Features(%)", "steps_at_features": "Steps at Features(%)",
-                 "fall_hazard_after_switch": "Fall Hazard after Switch(x)"}
+                 "fall_hazard_after_switch": "Fall Hazard after Switch(x)",
+                 "fall_hazard_to_vision": "after Switch to Vision(x)", "fall_hazard_to_blind": "after Switch to Blind(x)"}
 TRACE_INPUTS = ("use_vision", "active", "g_b", "g_v_smooth", "g_th")  # what trace_switch_stats reads
 FALL_WINDOW = 50  # steps after a switch in which a fall counts against it (1 s at the shipped 50 Hz policy)
 
@@ -78,8 +81,8 @@ def trace_switch_stats(trace: dict, failed) -> dict[str, float]:
 
 
 def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str, float]:
-    """switches_at_features, steps_at_features (%) and fall_hazard_after_switch (x) of one trace (module
-    docstring). A switch is counted at the step whose choice differs from the step before (both active)."""
+    """switches_at_features, steps_at_features (%), fall_hazard_after_switch and its split by the policy
+    switched to, fall_hazard_to_vision and fall_hazard_to_blind (x), of one trace (module docstring). A switch is counted at the step whose choice differs from the step before (both active)."""
     use_vision = np.asarray(trace["use_vision"]) > 0.5
     active = np.asarray(trace["active"], dtype=bool)
     failed = np.asarray(failed, dtype=bool)
@@ -87,7 +90,8 @@ def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str,
         raise ValueError(f"window must be >= 1 step, got {window}")
     switch = switch_steps(use_vision, active)
     nan = float("nan")
-    out = {"switches_at_features": nan, "steps_at_features": nan, "fall_hazard_after_switch": nan}
+    out = {"switches_at_features": nan, "steps_at_features": nan, "fall_hazard_after_switch": nan,
+           "fall_hazard_to_vision": nan, "fall_hazard_to_blind": nan}
     if FEATURE_KEY in trace:
         at = np.asarray(trace[FEATURE_KEY], dtype=bool)
         out["steps_at_features"] = float(100.0 * (at & active).sum() / max(active.sum(), 1))
@@ -98,8 +102,11 @@ def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str,
     ahead = fall_step[None, :] - np.arange(active.shape[0])[:, None]
     soon = (ahead >= 0) & (ahead < window)  # fails within `window` steps from this one
     base = soon[active].mean() if active.any() else 0.0
-    if switch.any() and base > 0:
-        out["fall_hazard_after_switch"] = float(soon[switch].mean() / base)
+    if base > 0:
+        for key, steps in (("fall_hazard_after_switch", switch), ("fall_hazard_to_vision", switch & use_vision),
+                           ("fall_hazard_to_blind", switch & ~use_vision)):
+            if steps.any():
+                out[key] = float(soon[steps].mean() / base)
     return out
 
 
