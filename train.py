@@ -178,7 +178,7 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     if exp.train.handover.enabled:
         from vbcom.handover import check_partner
 
-        check_partner(exp.train.handover.partner, exp.run.robot, exp.policy.type)
+        check_partner(exp.train.handover.partner, exp.run.robot, exp.env.heightmap_enabled)
     if exp.run.device.startswith("cuda"):
         import torch
 

@@ -154,7 +154,7 @@ def test_init_from_another_robot_or_other_observations(tmp_path, capsys, ckpts, 
     ("vision", "missing", ["train.handover.partner: checkpoint not found"]),
     ("vision", "garbage", ["train.handover.partner: not a VB-Com checkpoint or truncated"]),
     ("vision", "h1_vision", ["is a h1 policy; this run trains g1"]),
-    ("blind", "g1_vision", ["reads a heightmap, which a blind run's env does not compute", "partners of a blind run: blind"]),
+    ("blind", "g1_vision", ["reads a heightmap, which this env does not compute", "--set env.heightmap_enabled=true"]),
 ])
 def test_handover_partner_that_cannot_drive_this_run(tmp_path, capsys, ckpts, policy, which, fragments):
     argv = ["--robot", "g1", "--policy", policy, "--run-dir", str(tmp_path / "run"),

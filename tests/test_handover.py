@@ -146,3 +146,29 @@ def test_handover_refuses_a_missing_file_and_another_robot(tmp_path, partner_fil
     torch.save(ckpt, tmp_path / "h1.pt")
     with pytest.raises(ValueError, match="is a h1 policy; this run trains fake"):
         _runner("vision", HandoverCfg(partner=str(tmp_path / "h1.pt")))
+
+
+def test_blind_run_with_a_vision_partner_on_the_real_env(tmp_path):
+    """A blind learner takes over from a vision partner when the env computes the partner's heightmap; its
+    checkpoints still describe a blind policy (no heightmap), so it resumes a blind file trained without one."""
+    from tiny_checkpoint import SMALL as TINY, tiny_checkpoint
+    from envs.parkour_env import ParkourEnv
+    from vbcom.checkpoint import load_checkpoint, load_policy
+    from vbcom.config import compose, experiment_from_dict
+
+    vision = tiny_checkpoint("g1", "vision", tmp_path / "vision.pt", 0)
+    blind = tiny_checkpoint("g1", "blind", tmp_path / "blind.pt", 1)
+    sets = TINY + [f"train.handover.partner={vision}", "env.heightmap_enabled=true", "train.num_steps_per_env=8",
+                   "train.handover.partner_share=0.5", "train.handover.mean_partner_steps=4"]
+    resolved = compose("g1", "blind", run={"num_envs": 4}, overrides=sets)
+    exp = experiment_from_dict(resolved)
+    torch.manual_seed(0)
+    env = ParkourEnv(exp.env, exp.robot, num_envs=4, seed=0)
+    assert "heightmap" in env.get_observations().keys()
+    runner = VBComRunner(env, resolved, log_dir=None)
+    runner.load(blind)  # a blind file of an env without heightmap: the same observation sizes
+    runner.learn(1)
+    assert runner.alg.partner_steps.any() and not runner.alg.partner_steps.all()
+    runner.save(tmp_path / "after.pt")
+    assert load_checkpoint(tmp_path / "after.pt")["meta"]["obs_dims"]["heightmap"] == 0
+    assert load_policy(tmp_path / "after.pt").policy_type == "blind"

@@ -49,9 +49,10 @@ class HandoverSchedule:
             self.partner = torch.where(reset, fresh, self.partner)
 
 
-def check_partner(path: str | Path, robot: str, policy_type: str) -> dict:
-    """Refuse a partner file that is no checkpoint, of another robot, or that reads a heightmap a blind run's
-    env does not compute (train.py calls this before any work); returns the checkpoint."""
+def check_partner(path: str | Path, robot: str, env_heightmap: bool) -> dict:
+    """Refuse a partner file that is no checkpoint, of another robot, or that reads a heightmap the env does
+    not compute (`env_heightmap`: env.heightmap_enabled; train.py calls this before any work); returns the
+    checkpoint."""
     from vbcom.checkpoint import CheckpointMismatchError, load_checkpoint
 
     try:
@@ -62,10 +63,10 @@ def check_partner(path: str | Path, robot: str, policy_type: str) -> dict:
     if found.get("robot") != robot:
         raise CheckpointMismatchError(f"train.handover.partner {path} is a {found.get('robot')} policy; this run "
                                       f"trains {robot}")
-    if policy_type == "blind" and found.get("obs_dims", {}).get("heightmap", 0) > 0:
+    if not env_heightmap and found.get("obs_dims", {}).get("heightmap", 0) > 0:
         raise CheckpointMismatchError(f"train.handover.partner {path} is a {found.get('policy_type')} policy that "
-                                      "reads a heightmap, which a blind run's env does not compute; valid "
-                                      "partners of a blind run: blind")
+                                      "reads a heightmap, which this env does not compute; add --set "
+                                      "env.heightmap_enabled=true (a blind learner ignores it) or give a blind partner")
     return ckpt
 
 
@@ -76,7 +77,7 @@ class HandoverPartner:
                  device="cpu"):
         from vbcom.checkpoint import load_policy
 
-        check_partner(path, robot, "vision" if HEIGHTMAP in obs.keys() else "blind")
+        check_partner(path, robot, HEIGHTMAP in obs.keys())
         self.policy = load_policy(path, device)
         dims = self.policy.obs_dims
         found = {"proprio": obs[PROPRIO].shape[-1], "proprio_history": obs[HISTORY].shape[-1],

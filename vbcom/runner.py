@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import datetime
 import io
 import statistics
@@ -92,6 +93,8 @@ class VBComRunner(OnPolicyRunner):
         self.precision = resolve_precision(self.train_cfg.precision, device)
         super().__init__(env, self._rsl_rl_cfg(device), str(log_dir) if log_dir is not None else None, device)
         self.obs_dims = ObsDims.from_obs(self.env.get_observations(), self.env.num_actions)
+        if not self.policy_cfg.uses_heightmap:  # a blind actor never reads one the env may compute for others
+            self.obs_dims = dataclasses.replace(self.obs_dims, heightmap=0)  # (a handover partner, vbcom.handover)
         self.meta = make_meta(resolved["run"]["robot"], self.policy_cfg.type, self.obs_dims)
         self._full_log = self.logger.log
         self.logger.log = self._log

@@ -120,7 +120,8 @@ handover:
   # on average, the owner drawn anew at every episode start). Those steps give the learner no policy
   # gradient (advantage 0, the others normalised among themselves) and the return estimator skips every
   # step whose window [t, t + T] holds one; the critic and the velocity estimator learn from all steps.
-  # The episode statistics and the terrain curriculum count the partner's steps too.
+  # The episode statistics and the terrain curriculum count the partner's steps too. A blind run with a
+  # perceptive partner needs env.heightmap_enabled=true (the blind actor ignores the map).
   partner: null             # e.g. checkpoints/g1/blind.pt when training the vision policy
   partner_share: 0.3
   mean_partner_steps: 50    # T, the estimators' switch period
