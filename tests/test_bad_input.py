@@ -108,6 +108,8 @@ class _Boom:
     (["--set", "nonsense"], ["override 'nonsense' must look like key.path=value"]),
     (["--set", "train.handover.partner_share=1.5"], ["train.handover.partner_share must lie in (0, 1), got 1.5"]),
     (["--set", "train.handover.mean_partner_steps=0"], ["train.handover.mean_partner_steps must be >= 1, got 0"]),
+    (["--set", "train.handover.partner_share=0.9", "--set", "train.handover.mean_partner_steps=2"],
+     ["partner_share 0.9 with mean_partner_steps 2", "share / (1 - share) <= mean_partner_steps"]),
     (["--action-std", "0"], ["--action-std", "expected a number > 0, got 0"]),
     (["--action-std", "-0.3"], ["--action-std", "expected a number > 0, got -0.3"]),
     (["--action-std", "nan"], ["--action-std", "expected a number > 0, got nan"]),

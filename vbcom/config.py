@@ -127,6 +127,18 @@ class SymmetryCfg:
         return self.use_data_augmentation or self.use_mirror_loss
 
 
+def check_handover_rates(partner_share: float, mean_partner_steps: int) -> None:
+    """The partner's share of the steps in (0, 1), stretches >= 1 step, and a share that stretches of that mean
+    length can give (the learner-to-partner probability per step, share / (1 - share) / mean, at most 1)."""
+    if not 0.0 < partner_share < 1.0:
+        raise ValueError(f"train.handover.partner_share must lie in (0, 1), got {partner_share}")
+    if mean_partner_steps < 1:
+        raise ValueError(f"train.handover.mean_partner_steps must be >= 1, got {mean_partner_steps}")
+    if partner_share / (1.0 - partner_share) > mean_partner_steps:
+        raise ValueError(f"train.handover.partner_share {partner_share} with mean_partner_steps {mean_partner_steps}: "
+                         "needs share / (1 - share) <= mean_partner_steps")
+
+
 @dataclass
 class HandoverCfg:
     """Handover training (not in the paper; vbcom/handover.py): a frozen partner policy drives random stretches
@@ -137,10 +149,7 @@ class HandoverCfg:
     mean_partner_steps: int = 50  # mean length of a partner stretch (steps; geometric)
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.partner_share < 1.0:
-            raise ValueError(f"train.handover.partner_share must lie in (0, 1), got {self.partner_share}")
-        if self.mean_partner_steps < 1:
-            raise ValueError(f"train.handover.mean_partner_steps must be >= 1, got {self.mean_partner_steps}")
+        check_handover_rates(self.partner_share, self.mean_partner_steps)
 
     @property
     def enabled(self) -> bool:

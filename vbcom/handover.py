@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from vbcom.config import check_handover_rates
 from vbcom.networks import HEIGHTMAP, HISTORY, PROPRIO
 
 
@@ -30,12 +31,10 @@ class HandoverSchedule:
     """Per-env owner of the next action: True where the partner drives."""
 
     def __init__(self, num_envs: int, partner_share: float, mean_partner_steps: int, device="cpu"):
+        check_handover_rates(partner_share, mean_partner_steps)
         self.share = float(partner_share)
         self.to_learner = 1.0 / float(mean_partner_steps)
         self.to_partner = self.to_learner * self.share / (1.0 - self.share)
-        if not 0.0 < self.share < 1.0 or self.to_partner > 1.0:
-            raise ValueError(f"partner_share {partner_share} with mean_partner_steps {mean_partner_steps}: needs a "
-                             "share in (0, 1) and share / (1 - share) <= mean_partner_steps")
         self.partner = torch.rand(num_envs, device=device) < self.share
 
     def advance(self, dones: torch.Tensor) -> None:
@@ -112,12 +111,10 @@ def partner_free_windows(partner: torch.Tensor, dones: torch.Tensor, horizon: in
     """(L, N) True where no partner step lies in [t, t + horizon] before the episode ends (a done at step n
     ends the window after n, as the return targets do). Steps within `horizon` of the end count the steps
     given only."""
-    steps = partner.shape[0]
     free = torch.empty_like(partner)
     far = horizon + 1
     dist = torch.full(partner.shape[1:], far, dtype=torch.long, device=partner.device)  # to the next partner step
-    for t in range(steps - 1, -1, -1):
-        dist = torch.where(dones[t].bool(), torch.full_like(dist, far), (dist + 1).clamp(max=far))
-        dist = torch.where(partner[t], torch.zeros_like(dist), dist)
+    for t in range(partner.shape[0] - 1, -1, -1):
+        dist = torch.where(partner[t], 0, torch.where(dones[t].bool(), far, (dist + 1).clamp(max=far)))
         free[t] = dist > horizon
     return free

@@ -80,7 +80,8 @@ class ReturnWindow:
                                          lam=self.lam, gamma=self.gamma, beyond_rollout="truncate")
         self.targets[: self.ready].copy_(targets[: self.ready])
         self.order[: self.ready].copy_(order[: self.ready])
-        self.free[: self.ready].copy_(partner_free_windows(self.partner[order], dones_w, self.horizon)[: self.ready])
+        if partner is not None:  # handover training (vbcom.handover); otherwise every window stays free
+            self.free[: self.ready].copy_(partner_free_windows(self.partner[order], dones_w, self.horizon)[: self.ready])
         return self.ready
 
     def batch(self) -> tuple[torch.Tensor, torch.Tensor]:

@@ -156,9 +156,9 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
                   "threshold alone (G_b <= G_th while still below the smoothed G_v; the rest by the comparison); "
                   "then when the switches come: the share of them made with a gap, hurdle or obstacle within "
                   "0.5 m of the base, next to the share of all steps spent there, and how much likelier a fall "
-                  "within 1 s (50 steps) is after a switch than after "
-                  "any step (1 = no likelier), for all switches and for those to vision and to blind alone "
-                  "(vbcom/evaluation/switch_stats.py).", "", switching, ""]
+                  "within 1 s (50 steps) is after a switch than after any step (1 = no likelier), for all "
+                  "switches and for those to vision and to blind alone (vbcom/evaluation/switch_stats.py).", "",
+                  switching, ""]
     rows = per_setting_rows(results, num_goals)
     summary = grouped_metrics(results, lambda r: (r.label, r.noise, r.level), num_goals)
     payload = {

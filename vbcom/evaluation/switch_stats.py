@@ -82,7 +82,8 @@ def trace_switch_stats(trace: dict, failed) -> dict[str, float]:
 
 def handover_timing(trace: dict, failed, window: int = FALL_WINDOW) -> dict[str, float]:
     """switches_at_features, steps_at_features (%), fall_hazard_after_switch and its split by the policy
-    switched to, fall_hazard_to_vision and fall_hazard_to_blind (x), of one trace (module docstring). A switch is counted at the step whose choice differs from the step before (both active)."""
+    switched to, fall_hazard_to_vision and fall_hazard_to_blind (x), of one trace (module docstring). A switch
+    is counted at the step whose choice differs from the step before (both active)."""
     use_vision = np.asarray(trace["use_vision"]) > 0.5
     active = np.asarray(trace["active"], dtype=bool)
     failed = np.asarray(failed, dtype=bool)
