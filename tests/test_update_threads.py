@@ -88,15 +88,51 @@ def test_reprobes_every_interval_and_follows_the_machine():
     assert used == expected
 
 
-def test_times_within_the_margin_keep_the_fewer_threads():
-    clock = FakeClock(lambda threads, i: {1: 3.0, 2: 2.9}[threads])  # 2 threads only 3 % faster
-    chooser = auto(clock)
-    run_updates(chooser, clock, 3)
-    assert chooser.threads == 1
-    clock.seconds = lambda threads, i: {1: 3.0, 2: 2.7}[threads]  # 10 % faster: worth a second thread
-    chooser = auto(clock)
-    run_updates(chooser, clock, 3)
-    assert chooser.threads == 2
+def test_more_threads_must_beat_one_by_the_margin():
+    # the figures of update_threads.py's docstring: an idle 2-core machine (1 thread 9.84 s, 2 threads
+    # 5.56 s) and one shared with another training (12.12 s and 11.50 s)
+    idle = lambda threads, i: {1: 9.84, 2: 5.56}[threads]
+    shared = lambda threads, i: {1: 12.12, 2: 11.50}[threads]
+    for seconds, margin, expected in [(idle, None, 2), (shared, None, 1),  # default 0.25: 9.84 > 6.95, 12.12 <= 14.38
+                                      (shared, 0.05, 2),  # the old margin: 12.12 > 12.075
+                                      (lambda threads, i: {1: 3.0, 2: 2.5}[threads], None, 1),  # 3.0 <= 3.125
+                                      (lambda threads, i: {1: 3.0, 2: 2.3}[threads], None, 2),  # 3.0 > 2.875
+                                      (lambda threads, i: {1: 3.0, 2: 2.99}[threads], 0.0, 2)]:  # 0: the faster
+        clock = FakeClock(seconds)
+        kwargs = {} if margin is None else {"margin": margin}
+        chooser = UpdateThreadChooser("auto", cores=2, clock=clock, **kwargs)
+        run_updates(chooser, clock, 3)
+        assert chooser.threads == expected, (margin, seconds(1, 0), seconds(2, 0))
+
+
+# The probes two blind trainings logged (Perf/update_time_<n>_threads, seconds on 1 and 2 threads) while they
+# shared a 2-core Zen 3 with each other and with evaluations, 2026-12-23; the first is the only one taken
+# while the machine was otherwise idle. The choice of each is worked out by hand for both margins.
+SHARED_PROBES = [(11.24, 6.16), (17.54, 13.70), (11.81, 11.66), (12.12, 11.50), (19.43, 15.65), (11.49, 11.59),
+                 (13.28, 12.25), (11.75, 12.28), (17.37, 16.09), (16.49, 17.66)]
+
+
+@pytest.mark.parametrize("margin, expected", [
+    (0.05, [2, 2, 1, 2, 2, 1, 2, 1, 2, 1]),  # the old margin: 2 threads after 6 of the 10 probes
+    (0.25, [2, 2, 1, 1, 1, 1, 1, 1, 1, 1]),  # today's: after the idle probe and one shared one (17.54 > 17.125)
+])
+def test_recorded_probes_of_a_shared_machine(margin, expected):
+    chosen = []
+    for one, two in SHARED_PROBES:
+        clock = FakeClock(lambda threads, i: {1: one, 2: two}[threads])
+        chooser = UpdateThreadChooser("auto", cores=2, margin=margin, clock=clock)
+        run_updates(chooser, clock, 3)
+        chosen.append(chooser.threads)
+    assert chosen == expected
+
+
+def test_margin_from_the_train_config_reaches_the_chooser():
+    assert TrainCfg().update_threads_margin == 0.25
+    env = FakeParkourEnv(num_envs=8)
+    for margin in (0.05, 0.4):
+        train = TrainCfg(num_steps_per_env=4, update_threads_margin=margin)
+        runner = VBComRunner(env, learning_dict(train, PolicyCfg(**SMALL), robot="fake", num_envs=8), log_dir=None)
+        assert runner.alg.thread_chooser.margin == margin
 
 
 def test_a_round_whose_work_changed_starts_again():
@@ -126,6 +162,15 @@ def test_bad_update_threads_is_one_line_naming_value_and_choices(value):
     message = str(err.value)
     assert "\n" not in message
     assert f"train.update_threads: got {value!r}" in message and "'auto'" in message and ">= 1" in message
+
+
+@pytest.mark.parametrize("value", [-0.1, "big", None, True, float("inf")])
+def test_bad_update_threads_margin_is_one_line_naming_value_and_choices(value):
+    with pytest.raises(ValueError) as err:
+        TrainCfg(update_threads_margin=value)
+    message = str(err.value)
+    assert "\n" not in message
+    assert f"train.update_threads_margin: got {value!r}" in message and "a number >= 0" in message
 
 
 def test_bad_probe_interval():

@@ -25,7 +25,7 @@ from robots.configclass import (
     parse_override,
     to_dict,
 )
-from vbcom.update_threads import check_update_threads
+from vbcom.update_threads import check_update_threads, check_update_threads_margin
 
 CFG_DIR = Path(__file__).resolve().parents[1] / "cfg"
 POLICY_TYPES = ("vision", "blind", "noisy")
@@ -170,6 +170,9 @@ class TrainCfg:
     # 0 (every core) or a count. Collection keeps the env's setting (env.torch_threads), restored after each update.
     update_threads: int | str = "auto"
     update_threads_probe_every: int = 50
+    # auto keeps 1 thread unless every core is faster by more than this fraction (1 thread's time above
+    # (1 + margin) x theirs): 0.25 separates an idle 2-core machine (1.8x) from one shared with another training (1.05x)
+    update_threads_margin: float = 0.25
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
@@ -185,6 +188,7 @@ class TrainCfg:
         if self.update_threads_probe_every < 1:
             raise ValueError(f"update_threads_probe_every must be >= 1, got {self.update_threads_probe_every} "
                              "(updates on auto's choice between two probes)")
+        check_update_threads_margin(self.update_threads_margin)
 
 
 @dataclass

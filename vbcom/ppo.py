@@ -87,6 +87,7 @@ class VBComPPO(PPO):
         estimator_epochs: int = 2,
         update_threads: int | str = 0,
         update_threads_probe_every: int = 50,
+        update_threads_margin: float = 0.25,
         augment_estimators: bool = True,
         handover: HandoverPartner | None = None,
         optimizer: str = "adam",
@@ -112,7 +113,8 @@ class VBComPPO(PPO):
         self.beyond_rollout = beyond_rollout
         self.estimator_max_grad_norm = estimator_max_grad_norm
         self.estimator_epochs = estimator_epochs
-        self.thread_chooser = UpdateThreadChooser(update_threads, probe_every=update_threads_probe_every)
+        self.thread_chooser = UpdateThreadChooser(update_threads, probe_every=update_threads_probe_every,
+                                                   margin=update_threads_margin)
         # mirrored estimator minibatches (vbcom.symmetry) when PPO's minibatches are augmented too
         sym = self.symmetry
         self.estimator_mirror = (sym.data_augmentation_func if sym is not None and sym.use_data_augmentation

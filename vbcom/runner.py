@@ -56,6 +56,7 @@ def rsl_rl_cfg(train: TrainCfg, policy: PolicyCfg, device: str = "cpu") -> dict:
         estimator_epochs=est.num_learning_epochs,
         update_threads=train.update_threads,
         update_threads_probe_every=train.update_threads_probe_every,
+        update_threads_margin=train.update_threads_margin,
     )
     return {
         "num_steps_per_env": train.num_steps_per_env,

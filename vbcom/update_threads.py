@@ -8,8 +8,14 @@ each candidate (1 thread and this process's cores), keeps the faster, and probes
 `probe_every` updates, so a machine that becomes busy or idle is followed. A probe is a real update (it
 trains); its only cost is running one update at the slower count. The candidates are timed on updates of
 the same work (`work`: the return estimator's rows, which are 0 in a run's first iterations): a round
-whose work changed starts again. Within `margin` of each other, the fewer threads win (they degrade more
-gracefully when the load changes). Under torchrun each process chooses for itself; their updates are
+whose work changed starts again. More threads win only when they are faster by more than `margin` (1
+thread's time above (1 + margin) x theirs), else 1 thread, which degrades gracefully when the load changes.
+The margin (train.update_threads_margin, 0.25) sits between what an idle machine and a shared one measure:
+G1 blind and vision, 512 envs, float32, on an idle 2-core Zen 3 EPYC took 9.84 s / 5.56 s and 11.42 s /
+6.31 s per update on 1 / 2 threads (1.8x), but two trainings side by side measured 12.12 s / 11.50 s
+(1.05x), chose 2 threads each at the old 0.05, and then took 15-19 s per update on them; at such a
+probe the other process happened to leave a core free, which it does not while both update at once.
+Under torchrun each process chooses for itself; their updates are
 synchronised by the gradient all-reduce, so all of them measure about the same times.
 
 OpenMP's wait policy decides how bad the slower count is: by default GNU OpenMP's idle threads spin
@@ -57,6 +63,14 @@ def check_update_threads(value) -> None:
                      "and keep the faster), 0 (every core of the process) or a thread count >= 1")
 
 
+def check_update_threads_margin(value) -> None:
+    """One clear line for a bad train.update_threads_margin."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value < float("inf"):
+        return
+    raise ValueError(f"train.update_threads_margin: got {value!r}; valid: a number >= 0 (the fraction by which "
+                     "every core must beat 1 thread for auto to choose it; 0.25 by default)")
+
+
 def resolve_update_threads(requested: int) -> int:
     """Threads for a fixed setting: `requested`, or for 0 `available_cores()`."""
     check_update_threads(requested)
@@ -98,9 +112,10 @@ class UpdateThreadChooser:
 
     `setting`: 'auto' or a fixed count (0 = available_cores()); `clock` is injectable for tests."""
 
-    def __init__(self, setting: int | str = AUTO, probe_every: int = 50, margin: float = 0.05,
+    def __init__(self, setting: int | str = AUTO, probe_every: int = 50, margin: float = 0.25,
                  cores: int | None = None, clock: Callable[[], float] = time.perf_counter) -> None:
         check_update_threads(setting)
+        check_update_threads_margin(margin)
         if probe_every < 1:
             raise ValueError(f"update threads: probe_every must be >= 1, got {probe_every}")
         self.auto = setting == AUTO

@@ -30,13 +30,19 @@ precision: auto
 # OMP_WAIT_POLICY=PASSIVE, which train.py sets before torch loads unless the environment sets it, 2 busy
 # threads cost 1.07-1.09x one (one inter-op thread did not help; README, "Threads"). auto (vbcom/update_threads.py): after a warm-up update,
 # one update on 1 thread and one on every core this process may use (os.sched_getaffinity, shared among
-# torchrun's processes), keep the faster (within 5 %: 1 thread), and probe again every
+# torchrun's processes), keep every core only if it beats 1 thread by more than update_threads_margin
+# (else 1 thread), and probe again every
 # update_threads_probe_every updates, so a machine that becomes busy or idle is followed; a probe on the
 # slower count costs one slower update. The choice and the probe times go to TensorBoard
 # (Perf/update_threads, Perf/update_time_<n>_threads) and a console line when it changes. 0: every core
 # of the process; n: exactly n threads.
 update_threads: auto
 update_threads_probe_every: 50
+# 1 thread's time must exceed (1 + margin) x every core's for auto to choose every core. 0.25: an idle
+# 2-core Zen 3 EPYC measured 1.8x (g1 blind / vision, 512 envs, float32: 9.84 / 5.56 s and 11.42 / 6.31 s),
+# two trainings side by side 1.05x (12.12 / 11.50 s) at a probe and then 15-19 s per 2-thread update (at
+# the old 0.05 both chose 2 threads); bench/side_by_side.py measures the settings with several trainings at once.
+update_threads_margin: 0.25
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
 # TensorBoard event files in the run folder.
