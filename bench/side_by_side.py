@@ -9,9 +9,10 @@ one, at the defaults) and train `--iterations` iterations each; their TensorBoar
 iteration's collection and learning seconds and the update's thread count. Printed per configuration: the
 threads the updates ran on after `--skip` iterations (auto spends iterations 1-3 on a warm-up and its
 probes, and probes again when the return estimator's work changes), the median collection, update and
-iteration seconds per process, and the machine's samples/s (all copies together). The configurations run
-one after the other in this one call, on the same machine (nothing else should run). Not a test: prints
-figures.
+iteration seconds per process, the machine's samples/s (all copies together) and the share of CPU time
+the hypervisor gave to other guests meanwhile (steal, /proc/stat: a virtual machine's figures move with
+it from call to call). The configurations run one after the other in this one call, on the same
+machine (nothing else should run). Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -44,6 +45,22 @@ def scalars(run_dir: Path, tag: str) -> list[float]:
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     events.Reload()
     return [e.value for e in sorted(events.Scalars(tag), key=lambda e: e.step)]
+
+
+def cpu_times() -> list[int] | None:
+    """/proc/stat's machine-wide jiffies (user nice system idle iowait irq softirq steal ...), or None."""
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def steal_share(before, after) -> str:
+    """The share of the machine's time the hypervisor gave to other guests in between (steal, field 8)."""
+    if before is None or after is None or len(before) < 8:
+        return "-"
+    delta = [b - a for a, b in zip(before, after)]
+    return f"{100.0 * delta[7] / max(1, sum(delta[:8])):.1f}"
 
 
 def run_config(args, name: str, root: Path) -> list[dict]:
@@ -106,16 +123,19 @@ def main(argv=None) -> None:
           f"{args.iterations} per process; configurations one after the other"
           + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""), flush=True)
     print(f"{'config':>10} {'copies':>6} {'update threads':>16} {'collect s':>10} {'update s':>9} {'iteration s':>12} "
-          f"{'machine samples/s':>17}", flush=True)
+          f"{'machine samples/s':>17} {'steal %':>7}", flush=True)
     with tempfile.TemporaryDirectory(prefix="side_by_side_") as tmp:
         for name in args.configs:
+            before = cpu_times()
             res = run_config(args, name, Path(tmp))
+            steal = steal_share(before, cpu_times())
             threads = " ".join("/".join(f"{t}x{n}" for t, n in sorted(r["threads"].items())) for r in res)
             col = " ".join(f"{r['collect']:.2f}" for r in res)
             upd = " ".join(f"{r['learn']:.2f}" for r in res)
             it = " ".join(f"{r['iteration']:.2f}" for r in res)
             total = sum(r["fps"] for r in res)
-            print(f"{name:>10} {len(res):>6} {threads:>16} {col:>10} {upd:>9} {it:>12} {total:>17,.0f}", flush=True)
+            print(f"{name:>10} {len(res):>6} {threads:>16} {col:>10} {upd:>9} {it:>12} {total:>17,.0f} {steal:>7}",
+                  flush=True)
 
 
 if __name__ == "__main__":
