@@ -112,16 +112,17 @@ def main(argv=None) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
     if args.copies < 1 or args.iterations <= args.skip or args.skip < 0:
-        p.error(f"need --copies >= 1 and 0 <= --skip < --iterations (got {args.copies}, {args.skip}, {args.iterations})")
+        p.error(f"need --copies >= 1 and 0 <= --skip < --iterations (got {args.copies}, {args.skip}, "
+                f"{args.iterations})")
     from vbcom.precision import cpu_model
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores, load average {load:.2f} at start; {args.robot} "
           f"{args.policy} on {args.terrain}, {args.num_envs} envs per training"
-          + (f", from {args.resume}" if args.resume else "") + (f", copies started {args.stagger:g} s apart"
-                                                               if args.stagger else "") + f"; medians of iterations {args.skip + 1}-"
-          f"{args.iterations} per process; configurations one after the other"
-          + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""), flush=True)
+          + (f", from {args.resume}" if args.resume else "")
+          + (f", copies started {args.stagger:g} s apart" if args.stagger else "")
+          + f"; medians of iterations {args.skip + 1}-{args.iterations} per process; configurations one after "
+          "the other" + (f"; --set {' '.join(args.overrides)}" if args.overrides else ""), flush=True)
     print(f"{'config':>10} {'copies':>6} {'update threads':>16} {'collect s':>10} {'update s':>9} {'iteration s':>12} "
           f"{'machine samples/s':>17} {'steal %':>7}", flush=True)
     with tempfile.TemporaryDirectory(prefix="side_by_side_") as tmp:

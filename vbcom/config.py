@@ -171,7 +171,8 @@ class TrainCfg:
     update_threads: int | str = "auto"
     update_threads_probe_every: int = 50
     # auto keeps 1 thread unless every core is faster by more than this fraction (1 thread's time above
-    # (1 + margin) x theirs): 0.25 separates an idle 2-core machine (1.8x) from one shared with another training (1.05x)
+    # (1 + margin) x theirs): 0.25 lies between an idle 2-core machine (1.8x) and one shared with another
+    # training (as little as 1.05x at a probe; vbcom/update_threads.py)
     update_threads_margin: float = 0.25
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"

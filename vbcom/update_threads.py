@@ -12,11 +12,12 @@ whose work changed starts again. More threads win only when they are faster by m
 thread's time above (1 + margin) x theirs), else 1 thread, which degrades gracefully when the load changes.
 The margin (train.update_threads_margin, 0.25) sits between what an idle machine and a shared one measure:
 G1 blind and vision, 512 envs, float32, on an idle 2-core Zen 3 EPYC took 9.84 s / 5.56 s and 11.42 s /
-6.31 s per update on 1 / 2 threads (1.8x), but two trainings side by side measured 12.12 s / 11.50 s
-(1.05x), chose 2 threads each at the old 0.05, and then took 15-19 s per update on them; at such a
-probe the other process happened to leave a core free, which it does not while both update at once.
-Under torchrun each process chooses for itself; their updates are
-synchronised by the gradient all-reduce, so all of them measure about the same times.
+6.31 s per update on 1 / 2 threads (1.8x); two trainings sharing it logged probes as close as 12.12 s
+/ 11.50 s (1.05x: a probe sees one moment of the other process's phase; of nine such probes five chose 2
+threads at the old margin 0.05, one at 0.25; tests/test_update_threads.py replays them), and two
+trainings on 2 threads each gave 1,236 samples/s against 1,399 on 1 thread each (bench/side_by_side.py).
+Under torchrun each process chooses for itself; their updates are synchronised by the gradient
+all-reduce, so all of them measure about the same times.
 
 OpenMP's wait policy decides how bad the slower count is: by default GNU OpenMP's idle threads spin
 before they sleep, so on busy cores a spinning thread takes the core its partner needs and 2 threads

@@ -40,8 +40,8 @@ update_threads: auto
 update_threads_probe_every: 50
 # 1 thread's time must exceed (1 + margin) x every core's for auto to choose every core. 0.25: an idle
 # 2-core Zen 3 EPYC measured 1.8x (g1 blind / vision, 512 envs, float32: 9.84 / 5.56 s and 11.42 / 6.31 s),
-# two trainings side by side 1.05x (12.12 / 11.50 s) at a probe and then 15-19 s per 2-thread update (at
-# the old 0.05 both chose 2 threads); bench/side_by_side.py measures the settings with several trainings at once.
+# two trainings sharing it as little as 1.05x (12.12 / 11.50 s) at a probe, and gave 1,236 samples/s on
+# 2 threads each against 1,399 on 1 (bench/side_by_side.py, README "Threads"); the old margin was 0.05.
 update_threads_margin: 0.25
 # Raise on NaN observations/rewards from the env instead of training on them.
 check_for_nan: true
