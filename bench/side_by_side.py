@@ -2,7 +2,7 @@
 
   python bench/side_by_side.py [--copies 2] [--stagger 0] [--iterations 8] [--skip 3] [--robot g1]
       [--policy blind] [--terrain parkour] [--num-envs 512] [--resume checkpoints/g1/blind.pt]
-      [--configs alone auto auto-0.05 1t 2t] [--set KEY=VALUE ...]
+      [--configs alone auto auto-0.05 1t 2t 1t-phys1] [--set KEY=VALUE ...]
 
 Per configuration, `--copies` train.py processes start together or `--stagger` seconds apart (`alone`:
 one, at the defaults) and train `--iterations` iterations each; their TensorBoard logs give every
@@ -36,6 +36,7 @@ CONFIGS = {
     "auto-0.05": (None, ["train.update_threads_margin=0.05"]),  # auto's margin before it was 0.25
     "1t": (None, ["train.update_threads=1"]),
     "2t": (None, ["train.update_threads=2"]),
+    "1t-phys1": (None, ["train.update_threads=1", "env.sim.num_threads=1"]),  # and 1 physics thread (default 2)
 }
 
 
