@@ -40,12 +40,13 @@ CONFIGS = {
 }
 
 
-def scalars(run_dir: Path, tag: str) -> list[float]:
+def scalars(run_dir: Path, *tags: str) -> list[list[float]]:
+    """Each tag's values in step order, from one read of the run's event files."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     events.Reload()
-    return [e.value for e in sorted(events.Scalars(tag), key=lambda e: e.step)]
+    return [[e.value for e in sorted(events.Scalars(tag), key=lambda e: e.step)] for tag in tags]
 
 
 def cpu_times() -> list[int] | None:
@@ -85,12 +86,13 @@ def run_config(args, name: str, root: Path) -> list[dict]:
         proc.wait()
         log.close()
         if proc.returncode:
+            for other, *_ in procs:  # the others' folders go with the temporary directory
+                other.kill()
             tail = (root / f"{run_dir.name}.log").read_text().strip().splitlines()[-1:]
             raise SystemExit(f"{name}: train.py exited {proc.returncode}: {tail}")
-        collect = scalars(run_dir, "Perf/collection_time")[args.skip:]
-        learn = scalars(run_dir, "Perf/learning_time")[args.skip:]
-        threads = scalars(run_dir, "Perf/update_threads")[args.skip:]
-        fps = scalars(run_dir, "Perf/total_fps")[args.skip:]  # rsl-rl: samples / (collection + learning)
+        # rsl-rl's Perf/total_fps: samples / (collection + learning)
+        collect, learn, threads, fps = (values[args.skip:] for values in scalars(
+            run_dir, "Perf/collection_time", "Perf/learning_time", "Perf/update_threads", "Perf/total_fps"))
         out.append({"collect": statistics.median(collect), "learn": statistics.median(learn),
                     "iteration": statistics.median(c + l for c, l in zip(collect, learn)),
                     "fps": statistics.median(fps), "threads": Counter(int(t) for t in threads)})

@@ -25,7 +25,7 @@ from robots.configclass import (
     parse_override,
     to_dict,
 )
-from vbcom.update_threads import check_update_threads, check_update_threads_margin
+from vbcom.update_threads import DEFAULT_MARGIN, check_update_threads, check_update_threads_margin
 
 CFG_DIR = Path(__file__).resolve().parents[1] / "cfg"
 POLICY_TYPES = ("vision", "blind", "noisy")
@@ -173,7 +173,7 @@ class TrainCfg:
     # auto keeps 1 thread unless every core is faster by more than this fraction (1 thread's time above
     # (1 + margin) x theirs): 0.25 lies between an idle 2-core machine (1.8x) and one shared with another
     # training (as little as 1.05x at a probe; vbcom/update_threads.py)
-    update_threads_margin: float = 0.25
+    update_threads_margin: float = DEFAULT_MARGIN
     check_for_nan: bool = True
     logger: Literal["tensorboard"] = "tensorboard"
     algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)

@@ -50,7 +50,8 @@ from vbcom.handover import HandoverPartner, learner_advantages
 from vbcom.networks import HISTORY, VELOCITY_ESTIMATE, ObsDims, ReturnEstimator, VBComActor, build_networks
 from vbcom.return_targets import compute_return_targets
 from vbcom.return_window import ReturnWindow
-from vbcom.update_threads import UpdateThreadChooser, resolve_update_threads, torch_threads  # noqa: F401
+from vbcom.update_threads import (DEFAULT_MARGIN, UpdateThreadChooser, resolve_update_threads,  # noqa: F401
+                                  torch_threads)
 
 VELOCITY_TARGET_KEY = "next_base_lin_vel"
 
@@ -87,7 +88,7 @@ class VBComPPO(PPO):
         estimator_epochs: int = 2,
         update_threads: int | str = 0,
         update_threads_probe_every: int = 50,
-        update_threads_margin: float = 0.25,
+        update_threads_margin: float = DEFAULT_MARGIN,
         augment_estimators: bool = True,
         handover: HandoverPartner | None = None,
         optimizer: str = "adam",

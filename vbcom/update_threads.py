@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Callable, Hashable
 
 AUTO = "auto"
+DEFAULT_MARGIN = 0.25  # train.update_threads_margin's default (module docstring: why 0.25)
 
 
 def available_cores() -> int:
@@ -69,7 +70,7 @@ def check_update_threads_margin(value) -> None:
     if isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value < float("inf"):
         return
     raise ValueError(f"train.update_threads_margin: got {value!r}; valid: a number >= 0 (the fraction by which "
-                     "every core must beat 1 thread for auto to choose it; 0.25 by default)")
+                     f"every core must beat 1 thread for auto to choose it; {DEFAULT_MARGIN} by default)")
 
 
 def resolve_update_threads(requested: int) -> int:
@@ -113,7 +114,7 @@ class UpdateThreadChooser:
 
     `setting`: 'auto' or a fixed count (0 = available_cores()); `clock` is injectable for tests."""
 
-    def __init__(self, setting: int | str = AUTO, probe_every: int = 50, margin: float = 0.25,
+    def __init__(self, setting: int | str = AUTO, probe_every: int = 50, margin: float = DEFAULT_MARGIN,
                  cores: int | None = None, clock: Callable[[], float] = time.perf_counter) -> None:
         check_update_threads(setting)
         check_update_threads_margin(margin)
