@@ -325,6 +325,30 @@ def test_the_card_names_the_action_noise_restarts_a_replay_must_repeat(runs, tmp
             "and resume it with that --action-std") in readme
 
 
+def test_a_restart_at_the_first_iteration_is_in_the_reproduce_command(runs, tmp_path):
+    """--init-from X --action-std STD starts the run at STD: the card's Reproduce command repeats it (and
+    replays the run's std, which the shipped file's std shows), so the heading has nothing left to warn of."""
+    last = train.main(["--robot", "g1", "--policy", "blind", "--num-envs", str(ENVS), "--max-iterations", "1",
+                       "--run-dir", str(tmp_path / "fresh_std"), "--init-from", str(runs["vision"]),
+                       "--action-std", "0.45", *SETS])
+    out = tmp_path / "ck" / "g1"
+    ship.main(["--blind", str(last), "--out", str(out), "--no-guard", "--machine", "m"])
+    card = load_checkpoint(out / "blind.pt")["meta"]["card"]
+    assert card["action_std_resets"] == [{"iteration": 0, "std": 0.45}]
+    words = shlex.split(card["reproduce"])
+    assert words[words.index("--action-std") + 1] == "0.45"
+    assert words[words.index("--init-from") + 1] == str(runs["vision"])
+    readme = (out.parent / "README.md").read_text()
+    assert "| action-noise restarts (train.py --action-std) | std 0.45 at iteration 0 |" in readme
+    assert "does not replay" not in readme
+    # the command replays that start: one iteration of it ends near 0.45, not near the source's 0.3
+    words[words.index("--run-dir") + 1] = str(tmp_path / "again")
+    words[words.index("--max-iterations") + 1] = "1"
+    again = train.main(words[2:])
+    std = load_checkpoint(again)["actor_state_dict"]["distribution.std_param"]
+    assert torch.allclose(std, torch.full_like(std, 0.45), atol=0.05)
+
+
 def test_a_resumed_card_without_a_stored_curve_counts_its_totals(runs):
     """A file shipped before cards stored curves: its totals still count, the curve starts at the resume."""
     from vbcom.model_card import card_facts

@@ -97,10 +97,12 @@ def set_overrides(config: dict) -> list[str]:
     return out
 
 
-def train_commands(config: dict, iterations: int, shipped: str | Path, init_from: dict | None = None) -> dict[str, str]:
+def train_commands(config: dict, iterations: int, shipped: str | Path, init_from: dict | None = None,
+                   first_std: float | None = None) -> dict[str, str]:
     """`resume`: continue from the shipped file (fresh optimisers); `reproduce`: the same configuration
     trained for the same number of iterations, from scratch or, for a run started with --init-from, from
-    the same source weights."""
+    the same source weights, with `--action-std first_std` where the run restarted its action noise at
+    iteration 0 (later restarts cannot be given on one command line: the card's Reproduce heading names them)."""
     run = config["run"]
     base = ["python", "train.py", "--robot", run["robot"], "--policy", config["policy"]["type"],
             "--terrain", run["terrain"]]
@@ -110,7 +112,8 @@ def train_commands(config: dict, iterations: int, shipped: str | Path, init_from
     name = f"{run['robot']}_{config['policy']['type']}"
     resume = base + ["--resume", str(shipped), "--run-dir", f"runs/{name}_resumed",
                      "--max-iterations", str(config["train"]["max_iterations"])] + sets
-    reproduce = base + (["--init-from", init_from["path"]] if init_from else []) + [
+    reproduce = base + (["--init-from", init_from["path"]] if init_from else []) + (
+        ["--action-std", f"{first_std:g}"] if first_std is not None else []) + [
         "--run-dir", f"runs/{name}_reproduced", "--max-iterations", str(iterations)] + sets
     return {"resume": shlex.join(resume), "reproduce": shlex.join(reproduce)}
 
@@ -152,6 +155,7 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         scalars = merge_curves(unpack_curve(prior.get("curve")), scalars, start)
     rows = config["env"]["terrain"]["num_rows"]
     level = _final(scalars["terrain_level"])
+    resets = ckpt["meta"].get("action_std_resets", [])
     card = {
         "robot": ckpt["meta"]["robot"], "policy_type": ckpt["meta"]["policy_type"], "source": str(source),
         "iterations": iterations, "samples": samples, "logged_iterations": len(logged),
@@ -162,8 +166,8 @@ def card_facts(ckpt: dict, run_dirs: list[str | Path], shipped: str | Path, sour
         "goals_pct_final": _final(scalars["goals"], 100.0), "success_pct_final": _final(scalars["success"], 100.0),
         "reward_final": _final(scalars["reward"]), "log_dirs": [str(d) for d in run_dirs],
         "init_from": ckpt["meta"].get("init_from"), "shipped_at": time.strftime("%Y-%m-%d %H:%M"),
-        "action_std_resets": ckpt["meta"].get("action_std_resets", []),
-        **train_commands(config, iterations, shipped, ckpt["meta"].get("init_from")),
+        "action_std_resets": resets,
+        **train_commands(config, iterations, shipped, ckpt["meta"].get("init_from"), start_std(resets)),
         "curve": pack_curve(scalars),
     }
     return (merge_resumed(prior, card) if prior else card), scalars
@@ -270,7 +274,7 @@ def card_section(role: str, meta: dict, folder: Path, root: Path, reward_scale: 
                                             f"{src['iterations']} iterations; train.py --init-from{fold}); "
                                             "the iterations and samples above are this run's own"))
     if card.get("action_std_resets"):
-        rows.append(("action-noise restarts (train.py --action-std)", restarts_text(card)))
+        rows.append(("action-noise restarts (train.py --action-std)", restarts_text(card["action_std_resets"])))
     if reward_scale is not None:
         rows.append(("regularisation weight of its reward", f"x{reward_scale:.3g} of the paper's weights (its return "
                      "estimator's units: VBComPolicy compares a vision and a blind estimate only on one weight)"))
@@ -312,16 +316,24 @@ def reproduce_heading(card: dict) -> str:
     if card.get("resumed_from"):
         notes.append(f"with this stretch's settings for all {card['iterations']} iterations; "
                      "the history says where earlier stretches differed")
-    if card.get("action_std_resets"):
-        notes.append(f"it does not replay the action-noise restarts ({restarts_text(card)}): stop the run there "
+    later = [r for r in card.get("action_std_resets", []) if r["iteration"] > 0]
+    if later:
+        notes.append(f"it does not replay the action-noise restarts ({restarts_text(later)}): stop the run there "
                      "and resume it with that --action-std")
     head = "Reproduce" if card.get("init_from") else "Reproduce from scratch"
     return f"{head} ({'; '.join(notes)}):" if notes else f"{head}:"
 
 
-def restarts_text(card: dict) -> str:
-    """'std 0.25 at iteration 1,050; ...': the run's --action-std restarts, in order."""
-    return "; ".join(f"std {r['std']:g} at iteration {r['iteration']:,}" for r in card["action_std_resets"])
+def restarts_text(resets: list[dict]) -> str:
+    """'std 0.25 at iteration 1,050; ...': --action-std restarts, in order."""
+    return "; ".join(f"std {r['std']:g} at iteration {r['iteration']:,}" for r in resets)
+
+
+def start_std(resets: list[dict]) -> float | None:
+    """The action std a replay starts at: the last restart at iteration 0 (train.py --init-from X --action-std
+    STD, or a new run's), None if the run kept its initial one."""
+    at_start = [r["std"] for r in resets if r["iteration"] == 0]
+    return at_start[-1] if at_start else None
 
 
 HEADER = """# Shipped checkpoints
