@@ -1,0 +1,106 @@
+"""The quick check that chooses which checkpoints to ship: four play.py runs, two at a time, one table.
+
+  python bench/quick_check.py --vision RUN/model_N.pt [--blind B.pt] [--noisy N.pt]
+      [--methods vbcom,vision] [--max-joint-speed 15.35] [--jobs 2] [--out /tmp/qc/NAME]
+
+Runs `play.py --cfg cfg/eval/quick_check.yaml` (TL 1) and `cfg/eval/quick_check_level0.yaml` (TL 0), each
+with `--seed 0` and `--seed 1` (two course sets), one MuJoCo thread each, `--jobs` at once, then prints per
+method the goals completed (%) at 0 % noise, 100 % forward and 100 % floating noise of each run, and their
+mean over the 12 figures: the number docs/training_log.md and the model cards quote as "the quick check
+mean". Paths left out are the shipped files (checkpoints/<robot>/), as in play.py. The guard is fixed
+(default 15.35 rad/s) so that candidates from runs/, which carry no calibrated one, compare on one guard.
+A run whose results.csv already exists under --out is read, not re-run (--rerun to force): a stopped
+check resumes. Not a test: prints figures.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
+        ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
+# the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
+FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floating", "floating", 1.0)]
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--vision", help="vision checkpoint (default: the shipped one)")
+    p.add_argument("--blind", help="blind checkpoint (default: the shipped one)")
+    p.add_argument("--noisy", help="Noisy Perceptive checkpoint (needed for --methods noisy)")
+    p.add_argument("--methods", default="vbcom,vision", help="comma list for play.py --methods (vbcom,vision)")
+    p.add_argument("--max-joint-speed", type=float, default=15.35, help="VB-Com's guard, rad/s (15.35)")
+    p.add_argument("--jobs", type=int, default=2, help="play.py runs at once, one core each (2)")
+    p.add_argument("--out", type=Path, default=Path("/tmp/qc/check"), help="folder of the four runs")
+    p.add_argument("--rerun", action="store_true", help="re-run runs whose results.csv exists")
+    args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error(f"--jobs {args.jobs}: must be >= 1")
+    return args
+
+
+def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> list[str]:
+    cmd = [sys.executable, str(REPO_ROOT / "play.py"), "--cfg", str(REPO_ROOT / "cfg" / "eval" / cfg),
+           "--seed", str(seed), "--methods", args.methods, "--threads", "1", "--no-progress", "--out", str(out)]
+    for flag in ("vision", "blind", "noisy"):
+        if getattr(args, flag):
+            cmd += [f"--{flag}", getattr(args, flag)]
+    if "vbcom" in args.methods.split(","):
+        cmd += ["--max-joint-speed", str(args.max_joint_speed)]
+    return cmd
+
+
+def run_one(args: argparse.Namespace, label: str, cfg: str, seed: int) -> Path:
+    out = args.out / label.replace(" ", "_")
+    if (out / "results.csv").exists() and not args.rerun:
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "play.log", "w") as log:
+        rc = subprocess.call(play_command(args, cfg, seed, out), stdout=log, stderr=subprocess.STDOUT)
+    if rc != 0:
+        raise SystemExit(f"quick check: play.py for {label} exited {rc}; see {out / 'play.log'}")
+    return out
+
+
+def figures(results_csv: Path) -> dict[str, list[float]]:
+    """method -> the run's three goal figures (%), each the mean over its rows (terrains x repeats)."""
+    rows = list(csv.DictReader(open(results_csv)))
+    out: dict[str, list[float]] = {}
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = [r for r in rows if r["method"] == method]
+        values = []
+        for _, noise, level in FIGURES:
+            # every noise type's level-0 batch sees the same clean map: the clean figure is the first type's
+            noise = noise or mine[0]["noise"]
+            picked = [float(r["goals_completed"]) for r in mine
+                      if r["noise"] == noise and abs(float(r["level"]) - level) < 1e-9]
+            if not picked:
+                raise SystemExit(f"quick check: {results_csv} has no {method} rows at {noise} noise, level {level}")
+            values.append(sum(picked) / len(picked))
+        out[method] = values
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    print(f"quick check -> {args.out} (vision {args.vision or 'shipped'}, blind {args.blind or 'shipped'}, "
+          f"methods {args.methods}, {args.jobs} at once)", flush=True)
+    with ThreadPoolExecutor(args.jobs) as pool:
+        outs = list(pool.map(lambda r: run_one(args, *r), RUNS))
+    per_run = [figures(out / "results.csv") for out in outs]
+    print("\ngoals completed (%) at " + " / ".join(f[0] for f in FIGURES))
+    print("| method | " + " | ".join(r[0] for r in RUNS) + " | mean |")
+    print("|---|" + "---|" * (len(RUNS) + 1))
+    for method in per_run[0]:
+        cells = [" / ".join(f"{v:.2f}" for v in run[method]) for run in per_run]
+        mean = sum(sum(run[method]) for run in per_run) / (len(FIGURES) * len(per_run))
+        print(f"| {method} | " + " | ".join(cells) + f" | {mean:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

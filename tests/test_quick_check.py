@@ -1,0 +1,61 @@
+"""bench/quick_check.py: the figures it reads from play.py's results.csv and the commands it runs."""
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("quick_check", REPO / "bench" / "quick_check.py")
+quick_check = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(quick_check)
+
+FIELDS = ["method", "kind", "terrain", "noise", "level", "repeat", "episodes", "goals_completed"]
+
+
+def _write(path: Path, rows: list[tuple]) -> Path:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(FIELDS)
+        for method, terrain, noise, level, repeat, goals in rows:
+            w.writerow([method, method.lower(), terrain, noise, level, repeat, 10, goals])
+    return path
+
+
+def test_figures_are_the_clean_forward_and_floating_means_per_method(tmp_path):
+    rows = []
+    for terrain, base in (("gap", 0.0), ("hurdle", 60.0)):
+        for repeat in (0, 1):
+            bump = 10.0 * repeat
+            rows += [("VB-Com", terrain, "forward", 0.0, repeat, base + bump),
+                     ("VB-Com", terrain, "forward", 1.0, repeat, base + bump - 5.0),
+                     # a level-0 batch of a second noise type: the same clean map, not counted twice
+                     ("VB-Com", terrain, "floating", 0.0, repeat, 99.0),
+                     ("VB-Com", terrain, "floating", 1.0, repeat, base / 2),
+                     ("Vision", terrain, "forward", 0.0, repeat, 20.0),
+                     ("Vision", terrain, "forward", 1.0, repeat, 10.0),
+                     ("Vision", terrain, "floating", 0.0, repeat, 20.0),
+                     ("Vision", terrain, "floating", 1.0, repeat, 0.0)]
+    got = quick_check.figures(_write(tmp_path / "results.csv", rows))
+    # VB-Com clean: (0 + 10 + 60 + 70) / 4 = 35; forward 1.0: 30; floating 1.0: (0 + 0 + 30 + 30) / 4 = 15
+    assert got == {"VB-Com": [35.0, 30.0, 15.0], "Vision": [20.0, 10.0, 0.0]}
+
+
+def test_a_missing_setting_is_one_clear_error(tmp_path):
+    rows = [("VB-Com", "gap", "forward", 0.0, 0, 50.0), ("VB-Com", "gap", "forward", 1.0, 0, 40.0)]
+    with pytest.raises(SystemExit, match="no VB-Com rows at floating noise, level 1.0"):
+        quick_check.figures(_write(tmp_path / "results.csv", rows))
+
+
+def test_the_play_commands_pin_the_guard_and_the_given_files_only(tmp_path):
+    args = quick_check.parse_args(["--vision", "v.pt", "--out", str(tmp_path)])
+    cmd = quick_check.play_command(args, "quick_check_level0.yaml", 1, tmp_path / "x")
+    assert cmd[cmd.index("--vision") + 1] == "v.pt" and "--blind" not in cmd
+    assert cmd[cmd.index("--max-joint-speed") + 1] == "15.35" and cmd[cmd.index("--seed") + 1] == "1"
+    assert cmd[cmd.index("--cfg") + 1].endswith("cfg/eval/quick_check_level0.yaml")
+    noisy_only = quick_check.parse_args(["--methods", "noisy", "--noisy", "n.pt"])
+    assert "--max-joint-speed" not in quick_check.play_command(noisy_only, "quick_check.yaml", 0, tmp_path)
+    # the four runs: both levels on both course sets, each protocol file present
+    assert sorted((cfg, seed) for _, cfg, seed in quick_check.RUNS) == [
+        ("quick_check.yaml", 0), ("quick_check.yaml", 1), ("quick_check_level0.yaml", 0), ("quick_check_level0.yaml", 1)]
+    assert all((REPO / "cfg" / "eval" / cfg).is_file() for _, cfg, _ in quick_check.RUNS)
