@@ -7,7 +7,7 @@ Runs `play.py --cfg cfg/eval/quick_check.yaml` (TL 1) and `cfg/eval/quick_check_
 with `--seed 0` and `--seed 1` (two course sets), one MuJoCo thread each, `--jobs` at once, then prints per
 method the goals completed (%) at 0 % noise, 100 % forward and 100 % floating noise of each run, and their
 mean over the 12 figures: the number docs/training_log.md and the model cards quote as "the quick check
-mean". Paths left out are the shipped files (checkpoints/<robot>/), as in play.py. The guard is fixed
+mean". A vision or blind path left out is the shipped G1 file (checkpoints/g1/). The guard is fixed
 (default 15.35 rad/s) so that candidates from runs/, which carry no calibrated one, compare on one guard.
 A run whose results.csv already exists under --out is read, not re-run (--rerun to force): a stopped
 check resumes. Not a test: prints figures.
@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = REPO_ROOT / "checkpoints" / "g1"  # the G1 files play.py loads when given no path
 RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
         ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
 # the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
@@ -30,8 +31,8 @@ FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floati
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--vision", help="vision checkpoint (default: the shipped one)")
-    p.add_argument("--blind", help="blind checkpoint (default: the shipped one)")
+    p.add_argument("--vision", help="vision checkpoint (default: checkpoints/g1/vision.pt)")
+    p.add_argument("--blind", help="blind checkpoint (default: checkpoints/g1/blind.pt)")
     p.add_argument("--noisy", help="Noisy Perceptive checkpoint (needed for --methods noisy)")
     p.add_argument("--methods", default="vbcom,vision", help="comma list for play.py --methods (vbcom,vision)")
     p.add_argument("--max-joint-speed", type=float, default=15.35, help="VB-Com's guard, rad/s (15.35)")
@@ -47,9 +48,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> list[str]:
     cmd = [sys.executable, str(REPO_ROOT / "play.py"), "--cfg", str(REPO_ROOT / "cfg" / "eval" / cfg),
            "--seed", str(seed), "--methods", args.methods, "--threads", "1", "--no-progress", "--out", str(out)]
-    for flag in ("vision", "blind", "noisy"):
-        if getattr(args, flag):
-            cmd += [f"--{flag}", getattr(args, flag)]
+    # play.py takes the shipped files only when no path at all is given, so the left-out one is named here
+    cmd += ["--vision", args.vision or str(SHIPPED / "vision.pt"), "--blind", args.blind or str(SHIPPED / "blind.pt")]
+    if args.noisy:
+        cmd += ["--noisy", args.noisy]
     if "vbcom" in args.methods.split(","):
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
     return cmd

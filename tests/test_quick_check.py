@@ -50,7 +50,9 @@ def test_a_missing_setting_is_one_clear_error(tmp_path):
 def test_the_play_commands_pin_the_guard_and_the_given_files_only(tmp_path):
     args = quick_check.parse_args(["--vision", "v.pt", "--out", str(tmp_path)])
     cmd = quick_check.play_command(args, "quick_check_level0.yaml", 1, tmp_path / "x")
-    assert cmd[cmd.index("--vision") + 1] == "v.pt" and "--blind" not in cmd
+    # play.py loads the shipped files only when given no path at all: the left-out blind is named
+    assert cmd[cmd.index("--vision") + 1] == "v.pt" and "--noisy" not in cmd
+    assert cmd[cmd.index("--blind") + 1] == str(REPO / "checkpoints" / "g1" / "blind.pt")
     assert cmd[cmd.index("--max-joint-speed") + 1] == "15.35" and cmd[cmd.index("--seed") + 1] == "1"
     assert cmd[cmd.index("--cfg") + 1].endswith("cfg/eval/quick_check_level0.yaml")
     noisy_only = quick_check.parse_args(["--methods", "noisy", "--noisy", "n.pt"])
