@@ -71,7 +71,8 @@ def run_one(args: argparse.Namespace, label: str, cfg: str, seed: int) -> Path:
 
 def figures(results_csv: Path) -> dict[str, list[float]]:
     """method -> the run's three goal figures (%), each the mean over its rows (terrains x repeats)."""
-    rows = list(csv.DictReader(open(results_csv)))
+    with open(results_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
     out: dict[str, list[float]] = {}
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
