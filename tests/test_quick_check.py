@@ -47,7 +47,7 @@ def test_a_missing_setting_is_one_clear_error(tmp_path):
         quick_check.figures(_write(tmp_path / "results.csv", rows))
 
 
-def test_the_play_commands_pin_the_guard_and_the_given_files_only(tmp_path):
+def test_the_play_commands_pin_the_guard_and_name_both_policy_files(tmp_path):
     args = quick_check.parse_args(["--vision", "v.pt", "--out", str(tmp_path)])
     cmd = quick_check.play_command(args, "quick_check_level0.yaml", 1, tmp_path / "x")
     # play.py loads the shipped files only when given no path at all: the left-out blind is named
