@@ -1,7 +1,8 @@
 """The quick check that chooses which checkpoints to ship: four play.py runs, two at a time, one table.
 
   python bench/quick_check.py --vision RUN/model_N.pt [--blind B.pt] [--noisy N.pt]
-      [--methods vbcom,vision] [--max-joint-speed 15.35] [--jobs 2] [--out /tmp/qc/NAME]
+      [--methods vbcom,vision] [--max-joint-speed 15.35] [--hold both|blind] [--period STEPS] [--alpha A]
+      [--jobs 2] [--out /tmp/qc/NAME]
 
 Runs `play.py --cfg cfg/eval/quick_check.yaml` (TL 1) and `cfg/eval/quick_check_level0.yaml` (TL 0), each
 with `--seed 0` and `--seed 1` (two course sets), one MuJoCo thread each, `--jobs` at once, then prints per
@@ -10,7 +11,9 @@ mean over the 12 figures: the number docs/training_log.md and the model cards qu
 mean". A vision or blind path left out is the shipped G1 file (checkpoints/g1/). The guard is fixed
 (default 15.35 rad/s) so that candidates from runs/, which carry no calibrated one, compare on one guard.
 A run whose results.csv already exists under --out is read, not re-run (--rerun to force): a stopped
-check resumes. Not a test: prints figures.
+check resumes. --hold, --period and --alpha pass VB-Com's switching rule on to play.py (left out: the
+rule play.py reads from the checkpoints, the paper's), so a rule variant is checked on the same courses.
+Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -36,12 +39,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--noisy", help="Noisy Perceptive checkpoint (needed for --methods noisy)")
     p.add_argument("--methods", default="vbcom,vision", help="comma list for play.py --methods (vbcom,vision)")
     p.add_argument("--max-joint-speed", type=float, default=15.35, help="VB-Com's guard, rad/s (15.35)")
+    p.add_argument("--hold", choices=["both", "blind"], help="play.py --hold: which VB-Com switches hold for T")
+    p.add_argument("--period", type=int, metavar="STEPS", help="play.py --period: steps a VB-Com switch holds")
+    p.add_argument("--alpha", type=float, help="play.py --alpha: VB-Com's threshold G_th = mean G_b - alpha")
     p.add_argument("--jobs", type=int, default=2, help="play.py runs at once, one core each (2)")
     p.add_argument("--out", type=Path, default=Path("/tmp/qc/check"), help="folder of the four runs")
     p.add_argument("--rerun", action="store_true", help="re-run runs whose results.csv exists")
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error(f"--jobs {args.jobs}: must be >= 1")
+    methods = args.methods.split(",")
+    # --period is also the alternating control's phase; --hold and --alpha are VB-Com's alone
+    rule = [f"--{name}" for name in ("hold", "period", "alpha") if getattr(args, name) is not None
+            and not (name == "period" and "alternating" in methods)]
+    if rule and "vbcom" not in methods:
+        p.error(f"{', '.join(rule)} set VB-Com's switching rule, but --methods {args.methods} has no vbcom; "
+                "add vbcom to --methods or drop them")
+    if args.period is not None and args.period < 1:
+        p.error(f"--period {args.period}: must be a whole number of env steps >= 1")
+    if args.alpha is not None and args.alpha < 0:
+        p.error(f"--alpha {args.alpha}: must be >= 0")
     return args
 
 
@@ -54,6 +71,9 @@ def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> li
         cmd += ["--noisy", args.noisy]
     if "vbcom" in args.methods.split(","):
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
+    for name in ("hold", "period", "alpha"):
+        if getattr(args, name) is not None:
+            cmd += [f"--{name}", str(getattr(args, name))]
     return cmd
 
 
@@ -91,8 +111,10 @@ def figures(results_csv: Path) -> dict[str, list[float]]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    rule = "".join(f", {name} {getattr(args, name)}" for name in ("hold", "period", "alpha")
+                   if getattr(args, name) is not None)
     print(f"quick check -> {args.out} (vision {args.vision or 'shipped'}, blind {args.blind or 'shipped'}, "
-          f"methods {args.methods}, {args.jobs} at once)", flush=True)
+          f"methods {args.methods}{rule}, {args.jobs} at once)", flush=True)
     with ThreadPoolExecutor(args.jobs) as pool:
         outs = list(pool.map(lambda r: run_one(args, *r), RUNS))
     per_run = [figures(out / "results.csv") for out in outs]

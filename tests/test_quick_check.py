@@ -61,3 +61,20 @@ def test_the_play_commands_pin_the_guard_and_name_both_policy_files(tmp_path):
     assert sorted((cfg, seed) for _, cfg, seed in quick_check.RUNS) == [
         ("quick_check.yaml", 0), ("quick_check.yaml", 1), ("quick_check_level0.yaml", 0), ("quick_check_level0.yaml", 1)]
     assert all((REPO / "cfg" / "eval" / cfg).is_file() for _, cfg, _ in quick_check.RUNS)
+
+
+def test_a_switching_rule_variant_reaches_play_and_needs_vbcom(tmp_path, capsys):
+    args = quick_check.parse_args(["--hold", "blind", "--period", "100", "--out", str(tmp_path)])
+    cmd = quick_check.play_command(args, "quick_check.yaml", 0, tmp_path / "x")
+    assert cmd[cmd.index("--hold") + 1] == "blind" and cmd[cmd.index("--period") + 1] == "100"
+    assert "--alpha" not in cmd  # left out: the checkpoints' rule, not a default written here
+    alternating = quick_check.parse_args(["--methods", "alternating", "--period", "25"])
+    assert quick_check.play_command(alternating, "quick_check.yaml", 0, tmp_path)[-2:] == ["--period", "25"]
+    plain = quick_check.play_command(quick_check.parse_args([]), "quick_check.yaml", 0, tmp_path)
+    assert not {"--hold", "--period", "--alpha"} & set(plain)
+    for bad, says in ((["--methods", "vision", "--hold", "blind"], "--hold set VB-Com's switching rule"),
+                      (["--period", "0"], "--period 0: must be a whole number"),
+                      (["--alpha", "-1"], "--alpha -1.0: must be >= 0")):
+        with pytest.raises(SystemExit):
+            quick_check.parse_args(bad)
+        assert says in capsys.readouterr().err

@@ -4,6 +4,7 @@
 #   python play.py --cfg cfg/eval/quick_check.yaml --vision RUN/model_N.pt --blind RUN/model_M.pt \
 #       --max-joint-speed 15.35 --threads 1 --out /tmp/qc   [--seed 1: the second course set]
 # bench/quick_check.py runs both levels on both course sets and prints the 12 figures and their mean.
+# Its --hold / --period / --alpha check a VB-Com switching-rule variant on the same courses.
 # --max-joint-speed fixes VB-Com's guard: a vision file from runs/ has no calibrated one (then 10 rad/s),
 # so candidates are compared on one guard. Choose on both levels and both course sets; the full tables
 # (cfg/eval/paper*.yaml) then confirm a shipped set, since the quick check chose it.
