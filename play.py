@@ -4,7 +4,8 @@
                    [--methods vbcom,vision,blind,noisy] [--noise gaussian,forward,lateral,floating,zero]
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
-                   [--late-obstacle STEP] [--hold both|blind] [--period STEPS] [--export vbcom.pt]
+                   [--late-obstacle STEP] [--hold both|blind] [--period STEPS] [--confirm STEPS]
+                   [--export vbcom.pt]
                    [--calibrate-guard [--write]] [--return-accuracy] [--terrain-levels 0,0.33,0.67,1]
 
 Without --vision/--blind/--noisy it evaluates the shipped checkpoints/<--robot>/{vision,blind,noisy}.pt (ship.py).
@@ -83,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--period", type=int, metavar="STEPS", help="steps a VB-Com switch holds, and the phase of "
                    "the alternating control (default: the estimators' period T stored in the vision checkpoint, "
                    "50 steps = 1 s for the shipped files)")
+    p.add_argument("--confirm", type=int, metavar="STEPS", help="steps in a row the other policy must be wanted "
+                   "before a VB-Com switch (default 1: the paper's rule; not in the paper, vbcom/switching.py)")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
@@ -147,7 +150,7 @@ def _load_checkpoints(args) -> dict:
 
 # SwitchCfg option -> the play.py flag that sets it (_rule)
 RULE_FLAGS = {"alpha": "--alpha/--no-threshold", "max_joint_speed": "--max-joint-speed", "hold": "--hold",
-              "period": "--period"}
+              "period": "--period", "confirm": "--confirm"}
 
 
 def _rule(args) -> dict:
@@ -161,6 +164,8 @@ def _rule(args) -> dict:
     if args.period is not None and args.period < 1:
         raise ValueError(f"--period {args.period}: must be a whole number of env steps >= 1 "
                          "(leave it out for the checkpoint's T)")
+    if args.confirm is not None and args.confirm < 1:
+        raise ValueError(f"--confirm {args.confirm}: must be a whole number of env steps >= 1 (1: the paper's rule)")
     rule = {}
     if args.no_threshold:
         rule["alpha"] = None
@@ -172,6 +177,8 @@ def _rule(args) -> dict:
         rule["hold"] = args.hold
     if args.period is not None:
         rule["period"] = args.period
+    if args.confirm is not None:
+        rule["confirm"] = args.confirm
     return rule
 
 

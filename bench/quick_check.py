@@ -2,6 +2,7 @@
 
   python bench/quick_check.py --vision RUN/model_N.pt [--blind B.pt] [--noisy N.pt]
       [--methods vbcom,vision] [--max-joint-speed 15.35] [--hold both|blind] [--period STEPS] [--alpha A]
+      [--confirm STEPS]
       [--jobs 2] [--out /tmp/qc/NAME]
 
 Runs `play.py --cfg cfg/eval/quick_check.yaml` (TL 1) and `cfg/eval/quick_check_level0.yaml` (TL 0), each
@@ -11,8 +12,9 @@ mean over the 12 figures: the number docs/training_log.md and the model cards qu
 mean". A vision or blind path left out is the shipped G1 file (checkpoints/g1/). The guard is fixed
 (default 15.35 rad/s) so that candidates from runs/, which carry no calibrated one, compare on one guard.
 A run whose results.csv already exists under --out is read, not re-run (--rerun to force): a stopped
-check resumes. --hold, --period and --alpha pass VB-Com's switching rule on to play.py (left out: the
-rule play.py reads from the checkpoints, the paper's), so a rule variant is checked on the same courses.
+check resumes. --hold, --period, --alpha and --confirm pass VB-Com's switching rule on to play.py (left
+out: the rule play.py reads from the checkpoints, the paper's), so a rule variant is checked on the same
+courses.
 Not a test: prints figures.
 """
 from __future__ import annotations
@@ -42,6 +44,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--hold", choices=["both", "blind"], help="play.py --hold: which VB-Com switches hold for T")
     p.add_argument("--period", type=int, metavar="STEPS", help="play.py --period: steps a VB-Com switch holds")
     p.add_argument("--alpha", type=float, help="play.py --alpha: VB-Com's threshold G_th = mean G_b - alpha")
+    p.add_argument("--confirm", type=int, metavar="STEPS", help="play.py --confirm: steps in a row a VB-Com switch "
+                   "must be wanted")
     p.add_argument("--jobs", type=int, default=2, help="play.py runs at once, one core each (2)")
     p.add_argument("--out", type=Path, default=Path("/tmp/qc/check"), help="folder of the four runs")
     p.add_argument("--rerun", action="store_true", help="re-run runs whose results.csv exists")
@@ -50,13 +54,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--jobs {args.jobs}: must be >= 1")
     methods = args.methods.split(",")
     # --period is also the alternating control's phase; --hold and --alpha are VB-Com's alone
-    rule = [f"--{name}" for name in ("hold", "period", "alpha") if getattr(args, name) is not None
+    rule = [f"--{name}" for name in ("hold", "period", "alpha", "confirm") if getattr(args, name) is not None
             and not (name == "period" and "alternating" in methods)]
     if rule and "vbcom" not in methods:
         p.error(f"{', '.join(rule)} set VB-Com's switching rule, but --methods {args.methods} has no vbcom; "
                 "add vbcom to --methods or drop them")
     if args.period is not None and args.period < 1:
         p.error(f"--period {args.period}: must be a whole number of env steps >= 1")
+    if args.confirm is not None and args.confirm < 1:
+        p.error(f"--confirm {args.confirm}: must be a whole number of env steps >= 1")
     if args.alpha is not None and args.alpha < 0:
         p.error(f"--alpha {args.alpha}: must be >= 0")
     return args
@@ -71,7 +77,7 @@ def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> li
         cmd += ["--noisy", args.noisy]
     if "vbcom" in args.methods.split(","):
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
-    for name in ("hold", "period", "alpha"):
+    for name in ("hold", "period", "alpha", "confirm"):
         if getattr(args, name) is not None:
             cmd += [f"--{name}", str(getattr(args, name))]
     return cmd
@@ -111,7 +117,7 @@ def figures(results_csv: Path) -> dict[str, list[float]]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    rule = "".join(f", {name} {getattr(args, name)}" for name in ("hold", "period", "alpha")
+    rule = "".join(f", {name} {getattr(args, name)}" for name in ("hold", "period", "alpha", "confirm")
                    if getattr(args, name) is not None)
     print(f"quick check -> {args.out} (vision {args.vision or 'shipped'}, blind {args.blind or 'shipped'}, "
           f"methods {args.methods}{rule}, {args.jobs} at once)", flush=True)

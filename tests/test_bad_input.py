@@ -249,6 +249,8 @@ def _play(ckpts, out, *extra):
     (["--ablation", "beta"], ["--ablation", "invalid choice: 'beta'", "'alpha'"]),
     (["--alpha", "0.5", "--no-threshold"], ["--alpha and --no-threshold contradict"]),
     (["--period", "0"], ["--period 0", "whole number of env steps >= 1"]),
+    (["--confirm", "0"], ["--confirm 0", "whole number of env steps >= 1", "the paper's rule"]),
+    (["--methods", "vision", "--confirm", "3"], ["--confirm set VB-Com's switching rule, which this run does not use"]),
     (["--methods", "vision,blind", "--period", "100", "--hold", "blind"],
      ["--hold, --period set VB-Com's switching rule, which this run does not use", "methods vision, blind"]),
     (["--calibrate-guard", "--alpha", "1"], ["--alpha/--no-threshold set VB-Com's switching rule", "(--calibrate-guard)"]),

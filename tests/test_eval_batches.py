@@ -128,6 +128,11 @@ def test_hold_option_reaches_the_switching_rule(checkpoints):
     assert _vbcom_rule(checkpoints, "--hold", "blind").hold_vision is False
 
 
+def test_confirm_option_reaches_the_switching_rule(checkpoints):
+    assert _vbcom_rule(checkpoints).confirm == 1  # the paper's rule unless asked
+    assert _vbcom_rule(checkpoints, "--confirm", "3").confirm == 3
+
+
 def test_period_option_overrides_the_checkpoints_T(tmp_path):
     from tiny_checkpoint import tiny_checkpoint
 

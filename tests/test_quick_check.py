@@ -71,9 +71,12 @@ def test_a_switching_rule_variant_reaches_play_and_needs_vbcom(tmp_path, capsys)
     alternating = quick_check.parse_args(["--methods", "alternating", "--period", "25"])
     assert quick_check.play_command(alternating, "quick_check.yaml", 0, tmp_path)[-2:] == ["--period", "25"]
     plain = quick_check.play_command(quick_check.parse_args([]), "quick_check.yaml", 0, tmp_path)
-    assert not {"--hold", "--period", "--alpha"} & set(plain)
+    assert not {"--hold", "--period", "--alpha", "--confirm"} & set(plain)
+    confirm = quick_check.parse_args(["--confirm", "3"])
+    assert quick_check.play_command(confirm, "quick_check.yaml", 0, tmp_path)[-2:] == ["--confirm", "3"]
     for bad, says in ((["--methods", "vision", "--hold", "blind"], "--hold set VB-Com's switching rule"),
                       (["--period", "0"], "--period 0: must be a whole number"),
+                      (["--confirm", "0"], "--confirm 0: must be a whole number"),
                       (["--alpha", "-1"], "--alpha -1.0: must be >= 0")):
         with pytest.raises(SystemExit):
             quick_check.parse_args(bad)

@@ -99,16 +99,37 @@ def test_batched_robots_are_independent_and_reset_clears_windows():
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.parametrize("hold", ["both", "blind"])
-def test_rule_is_scriptable_with_the_same_choices(hold):
-    gv = GV + [6.0] + [10.0] * 5  # a second collision 11 steps after the first
-    gb = GB + [5.0] + [9.0] * 5
-    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold)
-    scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold))
+@pytest.mark.parametrize("hold,confirm", [("both", 1), ("blind", 1), ("both", 2)])
+def test_rule_is_scriptable_with_the_same_choices(hold, confirm):
+    gv = GV + [6.0, 6.0] + [10.0] * 5  # a second, two-step collision 11 steps after the first
+    gb = GB + [5.0, 5.0] + [9.0] * 5
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold, confirm=confirm)
+    scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold,
+                                           confirm=confirm))
     assert _run(scripted, gv, gb) == _run(rule, gv, gb)
 
 
+def test_confirm_ignores_a_one_step_blip_and_answers_a_lasting_drop_a_step_later():
+    # the one-step collision of GV/GB: step 10 wants blind (streak 1 < 2), step 11 wants vision again
+    # (smoothed G_v = (10,10,10,6,10) -> 9.2 > 9 > G_th = mean(9,9,9,9,5) - 0.5 = 7.7): no switch at all
+    assert _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, confirm=2), GV, GB) == [V] * 20
+    assert _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, confirm=1), GV, GB) == \
+        _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0), GV, GB)  # 1 = the paper's rule
+    gv = [10.0] * 10 + [6.0, 6.0] + [10.0] * 8  # a two-step drop
+    gb = [9.0] * 10 + [5.0, 5.0] + [9.0] * 8
+    # step 10 wants blind (streak 1); step 11 too (smoothed G_v 8.4 > 5 but G_th = mean(9,9,9,9,5) - 0.5 = 7.7
+    # > 5): streak 2 -> blind at 11, held 11..13. Steps 12-14 want blind (smoothed G_v 8.4 < 9); 15 wants
+    # vision (9.2 > 9 > G_th = mean(5,5,9,9,9) - 0.5 = 6.9, streak 1), 16 too (10 > 9 > 7.7, streak 2) -> vision.
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, confirm=2)
+    assert _run(rule, gv, gb) == [V] * 11 + [B] * 5 + [V] * 4
+    # the paper's rule on the same drop: blind at 10, held 10..12, wants blind to 14, vision at 15
+    paper = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0)
+    assert _run(paper, gv, gb) == [V] * 10 + [B] * 5 + [V] * 5
+
+
 def test_cfg_validation():
+    with pytest.raises(ConfigError, match="confirm"):
+        from_dict(SwitchCfg, {"confirm": 0})
     with pytest.raises(ConfigError, match="period"):
         from_dict(SwitchCfg, {"period": 0})
     with pytest.raises(ConfigError, match="max_joint_speed"):

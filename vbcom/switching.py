@@ -11,6 +11,11 @@ Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot
   `hold` "both" (default, SPEC) holds every switch; "blind" holds only a switch to blind (the sequence of
   blind actions the paper's period is for), so the composite may leave vision at any step: a collision
   met just after a return to vision is answered at once instead of up to T steps later.
+- `confirm` (not in the paper; 1 = the paper's rule): a switch also needs the other policy wanted on
+  `confirm` steps in a row, this one included (counted through a hold). Each estimator rates the states
+  its own policy makes higher, so the rule keeps whichever acts except on one-step blips of the
+  comparison, which made most switches (docs/training_log.md, thirty-second session); confirm > 1
+  ignores them, and answers a real drop `confirm - 1` steps later.
 Every episode starts with the vision policy, free to switch at once.
 """
 from __future__ import annotations
@@ -34,6 +39,7 @@ class SwitchCfg:
     # largest joint speed of the vision policy on the evaluation terrains (`play.py --calibrate-guard`).
     max_joint_speed: float = 10.0
     hold: str = "both"  # both: every switch holds for the period; blind: only a switch to blind (see above)
+    confirm: int = 1  # steps in a row the other policy must be wanted before a switch (1: the paper's rule)
 
     def __post_init__(self) -> None:
         if self.hold not in HOLDS:
@@ -46,16 +52,19 @@ class SwitchCfg:
             raise ValueError(f"alpha must be >= 0 or null (no threshold), got {self.alpha}")
         if self.max_joint_speed <= 0:
             raise ValueError(f"max_joint_speed must be > 0 rad/s, got {self.max_joint_speed}")
+        if self.confirm < 1:
+            raise ValueError(f"confirm must be >= 1 step (1: the paper's rule), got {self.confirm}")
 
 
 class SwitchRule(nn.Module):
     """Stateful batched rule: `forward(g_v, g_b, joint_speed) -> use_vision (N,) bool`."""
 
     def __init__(self, num_envs: int, window: int = 5, alpha: Optional[float] = 0.5, period: int = 50,
-                 max_joint_speed: float = 10.0, hold: str = "both"):
+                 max_joint_speed: float = 10.0, hold: str = "both", confirm: int = 1):
         super().__init__()
-        if period < 1 or window < 1:
-            raise ValueError(f"period and window must be >= 1, got period={period}, window={window}")
+        if period < 1 or window < 1 or confirm < 1:
+            raise ValueError(f"period, window and confirm must be >= 1, got period={period}, window={window}, "
+                             f"confirm={confirm}")
         if hold not in HOLDS:
             raise ValueError(f"unknown hold '{hold}'; valid: {list(HOLDS)}")
         self.hold_vision = hold == "both"
@@ -64,12 +73,14 @@ class SwitchRule(nn.Module):
         self.alpha = float(alpha) if alpha is not None else 0.0
         self.period = int(period)
         self.max_joint_speed = float(max_joint_speed)
+        self.confirm = int(confirm)
         n = int(num_envs)
         self.register_buffer("gv_hist", torch.zeros(n, self.window))  # oldest first
         self.register_buffer("gb_hist", torch.zeros(n, self.window))
         self.register_buffer("count", torch.zeros(n, dtype=torch.long))  # valid entries in the windows
         self.register_buffer("since_switch", torch.full((n,), self.period, dtype=torch.long))
         self.register_buffer("use_vision", torch.ones(n, dtype=torch.bool))
+        self.register_buffer("streak", torch.zeros(n, dtype=torch.long))  # steps in a row the other is wanted
         # per-step diagnostics (the last step's values)
         self.register_buffer("g_v", torch.zeros(n))
         self.register_buffer("g_b", torch.zeros(n))
@@ -87,6 +98,7 @@ class SwitchRule(nn.Module):
         self.count[env_ids] = 0
         self.since_switch[env_ids] = self.period
         self.use_vision[env_ids] = True
+        self.streak[env_ids] = 0
         self.switched[env_ids] = False
 
     def forward(self, g_v: torch.Tensor, g_b: torch.Tensor, joint_speed: torch.Tensor) -> torch.Tensor:
@@ -115,9 +127,12 @@ class SwitchRule(nn.Module):
         held = self.since_switch <= self.period
         if not self.hold_vision:  # a vision phase may end at any step
             held = held & ~self.use_vision
+        other = wanted != self.use_vision
+        self.streak.copy_(torch.where(other, self.streak + 1, torch.zeros_like(self.streak)))
         can_switch = ~held & (joint_speed <= self.max_joint_speed)
-        switch = can_switch & (wanted != self.use_vision)
+        switch = can_switch & other & (self.streak >= self.confirm)
         self.use_vision.copy_(torch.where(switch, wanted, self.use_vision))
+        self.streak.copy_(torch.where(switch, torch.zeros_like(self.streak), self.streak))
         self.since_switch.copy_(torch.where(switch, torch.ones_like(self.since_switch), self.since_switch))
         self.g_v.copy_(g_v)
         self.g_b.copy_(g_b)
