@@ -29,7 +29,7 @@ def test_smoke_protocol_writes_tables_and_figures_and_is_repeatable(checkpoints,
     # level here) are the switching table's rows; single policies have none
     assert "## VB-Com switching" in table and "| To Blind by G_th(%) |" in table
     assert ("| Switches at Features(%) | Steps at Features(%) | Fall Hazard after Switch(x) | after Switch to Vision(x) "
-            "| after Switch to Blind(x) |") in table
+            "| after Switch to Blind(x) | G_v - G_b after Vision Steps | after Blind Steps |") in table
     for r in rows:
         share = float(r["vision_steps"])
         assert (0.0 <= share <= 100.0) if r["method"] == "VB-Com" else np.isnan(share)

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from vbcom.evaluation.switch_stats import handover_timing, pooled_switch_stats, switch_causes, switch_stats
+from vbcom.evaluation.switch_stats import (acting_margins, handover_timing, pooled_switch_stats, switch_causes,
+                                          switch_stats)
 
 T, F = True, False
 
@@ -124,3 +125,21 @@ def test_pooled_feature_shares_need_the_flag_in_every_setting():
     assert both["switches_at_features"] == pytest.approx(50.0) and both["steps_at_features"] == pytest.approx(20.0)
     mixed = pooled_switch_stats([with_flag, without], [failed, failed])
     assert math.isnan(mixed["switches_at_features"]) and math.isnan(mixed["steps_at_features"])
+
+
+def test_acting_margins_split_the_comparison_by_the_policy_that_made_the_state():
+    # robot 0: V V B B V, 5 active steps; robot 1: B V, then inactive (its later values must not count).
+    # margin = smoothed G_v - G_b per step; a step counts under the policy of the step before it.
+    use_vision = np.array([[T, F], [T, T], [F, T], [F, T], [T, T]])
+    active = np.array([[T, T], [T, T], [T, F], [T, F], [T, F]])
+    g_v_smooth = np.array([[1.0, 1.0], [1.5, 2.0], [1.0, 9.0], [1.0, 9.0], [2.0, 9.0]])
+    g_b = np.array([[1.0, 1.0], [1.0, 1.0], [1.2, 0.0], [0.4, 0.0], [1.0, 0.0]])
+    # margins: robot 0 steps 1-4 = 0.5, -0.2, 0.6, 1.0; robot 1 step 1 = 1.0
+    # after vision: robot 0 steps 1, 2 (steps 0, 1 vision) -> 0.5, -0.2; after blind: robot 0 steps 3, 4
+    # -> 0.6, 1.0 and robot 1 step 1 (step 0 blind) -> 1.0
+    trace = {"use_vision": use_vision, "active": active, "g_v_smooth": g_v_smooth, "g_b": g_b}
+    out = acting_margins(trace)
+    assert out["margin_after_vision"] == pytest.approx((0.5 - 0.2) / 2)
+    assert out["margin_after_blind"] == pytest.approx((0.6 + 1.0 + 1.0) / 3)
+    only_vision = acting_margins({**trace, "use_vision": np.ones_like(use_vision)})
+    assert math.isnan(only_vision["margin_after_blind"])

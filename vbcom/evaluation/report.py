@@ -157,7 +157,9 @@ def write_reports(results: list[SettingResult], out_dir: Path, num_goals: int, h
                   "then when the switches come: the share of them made with a gap, hurdle or obstacle within "
                   "0.5 m of the base, next to the share of all steps spent there, and how much likelier a fall "
                   "within 1 s (50 steps) is after a switch than after any step (1 = no likelier), for all "
-                  "switches and for those to vision and to blind alone (vbcom/evaluation/switch_stats.py).", "",
+                  "switches and for those to vision and to blind alone; last, the mean smoothed G_v - G_b on the "
+                  "steps after a vision step and after a blind step (> 0: the rule wants vision; a sign that "
+                  "follows the acting policy makes each phase sticky) (vbcom/evaluation/switch_stats.py).", "",
                   switching, ""]
     rows = per_setting_rows(results, num_goals)
     summary = grouped_metrics(results, lambda r: (r.label, r.noise, r.level), num_goals)

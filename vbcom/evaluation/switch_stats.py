@@ -25,6 +25,13 @@ switch: P(the episode fails within `FALL_WINDOW` steps after a switch step) / P(
 step is; above 1, handovers precede falls. The same ratio for the switches to vision alone and to blind
 alone says which policy takes over badly. NaN without a switch (of that direction), without a failure, or
 (feature shares) without `at_feature` in the trace.
+
+`acting_margins` says whether the comparison follows the terrain or the acting policy: the mean of smoothed
+G_v - G_b over the steps whose state the vision policy's action made (the step before acted by vision, both
+in the episode), and the same after blind steps. The rule wants vision where the margin is > 0; a margin
+that flips sign with the acting policy (each estimator rating its own policy's motion higher) makes every
+phase sticky, and then the switches come from the estimates' fluctuations (docs/training_log.md,
+thirty-second session). NaN where no such step exists.
 """
 from __future__ import annotations
 
@@ -34,12 +41,13 @@ from vbcom.evaluation.recorder import FEATURE_KEY, pad_steps
 
 SWITCH_STATS = ("vision_steps", "switches_per_episode", "fails_under_vision", "blind_by_threshold",
                 "switches_at_features", "steps_at_features", "fall_hazard_after_switch", "fall_hazard_to_vision",
-                "fall_hazard_to_blind")
+                "fall_hazard_to_blind", "margin_after_vision", "margin_after_blind")
 SWITCH_TITLES = {"vision_steps": "Vision Steps(%)", "switches_per_episode": "Switches per Episode",
                  "fails_under_vision": "Fails under Vision(%)", "blind_by_threshold": "To Blind by G_th(%)",
                  "switches_at_features": "Switches at Features(%)", "steps_at_features": "Steps at Features(%)",
                  "fall_hazard_after_switch": "Fall Hazard after Switch(x)",
-                 "fall_hazard_to_vision": "after Switch to Vision(x)", "fall_hazard_to_blind": "after Switch to Blind(x)"}
+                 "fall_hazard_to_vision": "after Switch to Vision(x)", "fall_hazard_to_blind": "after Switch to Blind(x)",
+                 "margin_after_vision": "G_v - G_b after Vision Steps", "margin_after_blind": "after Blind Steps"}
 TRACE_INPUTS = ("use_vision", "active", "g_b", "g_v_smooth", "g_th")  # what trace_switch_stats reads
 FALL_WINDOW = 50  # steps after a switch in which a fall counts against it (1 s at the shipped 50 Hz policy)
 
@@ -77,6 +85,21 @@ def trace_switch_stats(trace: dict, failed) -> dict[str, float]:
     out = switch_stats(np.asarray(trace["use_vision"]) > 0.5, trace["active"], failed)
     out["blind_by_threshold"] = 100.0 * switch_causes(trace)["by_threshold"]
     out.update(handover_timing(trace, failed))
+    out.update(acting_margins(trace))
+    return out
+
+
+def acting_margins(trace: dict) -> dict[str, float]:
+    """margin_after_vision, margin_after_blind: mean smoothed G_v - G_b over the active steps whose previous
+    (active) step was acted by vision, resp. blind (module docstring)."""
+    use_vision = np.asarray(trace["use_vision"]) > 0.5
+    active = np.asarray(trace["active"], dtype=bool)
+    margin = np.asarray(trace["g_v_smooth"], dtype=float) - np.asarray(trace["g_b"], dtype=float)
+    after = active[1:] & active[:-1]
+    out = {}
+    for key, acted in (("margin_after_vision", use_vision[:-1]), ("margin_after_blind", ~use_vision[:-1])):
+        steps = after & acted
+        out[key] = float(margin[1:][steps].mean()) if steps.any() else float("nan")
     return out
 
 
