@@ -25,7 +25,9 @@ of a resumed or initialised run (recorded in its checkpoints' meta; the model ca
 variant (switch period T, or the Monte-Carlo target), on the rollouts of the frozen trained policy CKPT,
 on that policy's own configuration (its rewards and terrain; --set still applies), for the paper's
 return-estimator ablation (vbcom.estimator_variants); each save also writes <run dir>/variants/<slug>.pt
-for `play.py --ablation period`; `--resume` continues such a run (with the same --estimators-only).
+for `play.py --ablation period`; `--resume` continues such a run (with the same --estimators-only). With
+`--set train.handover.partner=OTHER.pt` the other policy drives stretches of the episodes and the estimators
+learn the frozen policy's return from the states it is handed (vbcom.estimator_variants).
 Multi-process: `torchrun --nproc_per_node K train.py ...` (gloo on CPU, nccl with --device cuda); every
 process owns its own batch of --num-envs robots.
 """
@@ -172,9 +174,6 @@ def validate(args: argparse.Namespace) -> tuple[dict, object, Path, dict | None]
     resolved = resolve(args, source["config"] if source is not None else None)
     exp = experiment_from_dict(resolved)
     args.variants = _variants(args, exp, source) if source is not None else None
-    if source is not None and exp.train.handover.enabled:
-        raise ValueError("train.handover with --estimators-only: the frozen policy's estimators learn its own returns; "
-                         "drop --set train.handover.partner")
     if exp.train.handover.enabled:
         from vbcom.handover import check_partner
 

@@ -166,14 +166,6 @@ def test_handover_partner_that_cannot_drive_this_run(tmp_path, capsys, ckpts, po
     assert not (tmp_path / "run").exists()
 
 
-def test_handover_with_estimators_only_is_refused(tmp_path, capsys, ckpts):
-    argv = [*TRAIN, "--run-dir", str(tmp_path / "run"), "--init-from", str(ckpts["g1_vision"]), "--estimators-only",
-            "50", "--set", f"train.handover.partner={ckpts['g1_blind']}"]
-    code, lines = _run("train.py", argv, capsys)
-    _assert_one_line(code, lines, "train.py", "train.handover with --estimators-only", "drop --set train.handover.partner")
-    assert not (tmp_path / "run").exists()
-
-
 def test_init_from_and_resume_together(tmp_path, capsys, ckpts):
     code, lines = _run("train.py", [*TRAIN, "--run-dir", str(tmp_path / "run"), "--resume", str(ckpts["g1_vision"]),
                                     "--init-from", str(ckpts["g1_vision"])], capsys)

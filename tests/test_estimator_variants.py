@@ -176,3 +176,33 @@ def test_an_estimator_run_resumes_only_with_its_own_variants(sources, tmp_path):
             args += ["--resume", str(last)]
         with pytest.raises(ValueError, match=message):
             train.main(args)
+
+
+def test_a_handover_partner_drives_and_the_variants_learn_only_the_frozen_policys_own_windows(sources, tmp_path):
+    from types import SimpleNamespace
+
+    from vbcom.estimator_variants import EstimatorOnlyPPO
+    from vbcom.return_window import ReturnWindow
+
+    # one env, T = 2, 4-step rollouts; the partner drove step 0 of the first rollout. After the first push
+    # the windows [0, 2] and [1, 3] are complete; only [1, 3] holds no partner step.
+    window = ReturnWindow("mc", 2, 4, 1, 1, lam=0.95, gamma=0.99)
+    history = torch.arange(4.0).view(4, 1, 1)
+    zeros = torch.zeros(4, 1)
+    window.push(history, zeros, torch.ones(4, 1), zeros, torch.tensor([[True], [False], [False], [False]]))
+    rows, targets = EstimatorOnlyPPO._own_windows(SimpleNamespace(handover=object()), window)
+    assert rows.flatten().tolist() == [1.0]  # the state right after the partner's stretch is learnt
+    assert targets.tolist() == pytest.approx([1 + 0.99 + 0.99 ** 2])  # rewards of steps 1..3, the policy's own
+    everything, _ = EstimatorOnlyPPO._own_windows(SimpleNamespace(handover=None), window)
+    assert everything.flatten().tolist() == [0.0, 1.0]
+
+    # the run: the blind partner drives stretches of the frozen vision policy's episodes, nothing of it moves
+    run = tmp_path / "est_ho"
+    last = train.main([*COMMON, "--policy", "vision", "--estimators-only", "1", "--init-from", str(sources["vision"]),
+                       "--max-iterations", "2", "--run-dir", str(run), "--set", f"train.handover.partner={sources['blind']}",
+                       "--set", "train.handover.partner_share=0.5", "--set", "train.handover.mean_partner_steps=2"])
+    src, ckpt = load_checkpoint(sources["vision"]), load_checkpoint(last)
+    for key, value in src["actor_state_dict"].items():
+        assert torch.equal(ckpt["actor_state_dict"][key], value)
+    assert _adam_steps(ckpt["variant_optimizer_state_dicts"][0]) > 0
+    assert load_policy(run / "variants" / "re1.pt").policy_type == "vision"

@@ -13,6 +13,14 @@ update; the robots act as in training (the learnt Gaussian action noise), on the
 curriculum. The policy's own return estimator is evaluated, not trained, on its own target
 (Loss/return_estimator_source), the yardstick for "has a fresh variant converged".
 
+With `train.handover.partner` (not in the paper; vbcom/handover.py) the other policy of the pair drives
+random stretches of the episodes, and every estimator learns only from the windows [t, t + T] the frozen
+policy acts alone (`partner_free_windows`), the ones right after a partner stretch included: the return
+of the policy from states the other policy made, which is what VB-Com asks each estimator at run time
+(the paper's G_i(s), "the return if the robot switches to pi_i at s"), where an estimator that only ever
+saw its own policy's states rates the other's motion for the wrong policy (docs/training_log.md,
+thirty-second session).
+
 `train.py --estimators-only 1,5,50,100,mc --init-from CKPT` runs it; each save also writes one ordinary
 policy checkpoint per variant (`<run dir>/variants/<slug>.pt`: the frozen policy with that variant's
 estimator, its config's train.estimators set to the variant, so VBComPolicy holds a switch for its T),
@@ -26,6 +34,7 @@ import torch
 import torch.nn as nn
 from tensordict import TensorDict
 
+from vbcom.handover import HandoverPartner
 from vbcom.networks import HISTORY, ObsDims, build_networks, build_return_estimator
 from vbcom.ppo import VBComPPO, make_optimizer
 from vbcom.return_window import ReturnWindow
@@ -95,8 +104,10 @@ class EstimatorOnlyPPO(VBComPPO):
         """GAE with the frozen critic (and the source estimator's own target), then every variant's window."""
         super().compute_returns(obs)
         st = self.storage
+        partner = self.partner_steps if self.handover is not None else None
         for window in self.variant_windows:
-            window.push(st.observations[HISTORY], st.returns.squeeze(-1), self.raw_rewards, st.dones.squeeze(-1))
+            window.push(st.observations[HISTORY], st.returns.squeeze(-1), self.raw_rewards, st.dones.squeeze(-1),
+                        partner)
 
     def update(self) -> dict[str, float]:
         """Fit every variant on its newly complete windows; policy, critic and velocity estimator stay as loaded."""
@@ -108,26 +119,40 @@ class EstimatorOnlyPPO(VBComPPO):
         with self.thread_chooser.update(work):
             for variant, estimator, optimizer, window in zip(self.variants, self.variant_estimators,
                                                              self.variant_optimizers, self.variant_windows):
-                rows, targets = window.batch()
-                if window.ready * rows.shape[1] >= self.num_mini_batches:  # at least a row per minibatch
+                rows, targets = self._own_windows(window)
+                if rows.shape[0] >= self.num_mini_batches:  # at least a row per minibatch
                     losses[f"return_estimator_{variant.slug}"] = self.fit_epochs(
                         estimator.forward_fp32_head, optimizer, list(estimator.parameters()), mirror,
-                        rows.flatten(0, 1), targets.flatten(0, 1).detach(), autocast)
+                        rows, targets.detach(), autocast)
                 estimator.update_normalization(history)
             source = self.source_loss()
             if source is not None:
                 losses["return_estimator_source"] = source
+        if self.handover is not None:  # Loss/handover_partner_share, as in handover training
+            losses["handover_partner_share"] = self.partner_steps.float().mean().item()
         self.storage.clear()
         return losses
+
+    def _own_windows(self, window: ReturnWindow) -> tuple[torch.Tensor, torch.Tensor]:
+        """(history (M, D), target (M,)) of `window`'s complete windows, those without a partner step when a
+        handover partner drives."""
+        rows, targets = window.batch()
+        rows, targets = rows.flatten(0, 1), targets.flatten(0, 1)
+        if self.handover is not None:
+            free = window.partner_free().flatten(0, 1)
+            rows, targets = rows[free], targets[free]
+        return rows, targets
 
     def source_loss(self) -> float | None:
         """MSE of the policy's own (trained-with-it) return estimator on its own target's complete windows."""
         if self.return_window is None or not self.return_window.ready:
             return None
-        rows, targets = self.return_window.batch()
+        rows, targets = self._own_windows(self.return_window)
+        if rows.shape[0] == 0:
+            return None
         with torch.no_grad():
-            estimate = self.return_estimator(rows.flatten(0, 1))
-        return float((estimate.float() - targets.flatten(0, 1)).pow(2).mean())
+            estimate = self.return_estimator(rows)
+        return float((estimate.float() - targets).pow(2).mean())
 
     def train_mode(self) -> None:
         super().train_mode()
@@ -182,6 +207,10 @@ class EstimatorOnlyPPO(VBComPPO):
             from vbcom.symmetry import symmetry_cfg
 
             alg_cfg.update(symmetry_cfg=symmetry_cfg(symmetry, env), augment_estimators=symmetry.augment_estimators)
+        handover = cfg["vbcom"].get("handover")
+        if handover is not None and handover.enabled:  # the partner drives; the estimators learn the rest
+            alg_cfg["handover"] = HandoverPartner(handover.partner, cfg["vbcom"]["robot"], obs, handover.partner_share,
+                                                  handover.mean_partner_steps, device)
         return EstimatorOnlyPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
                                 multi_gpu_cfg=cfg["multi_gpu"], variants=variants, variant_estimators=estimators,
                                 **alg_cfg)
