@@ -196,9 +196,13 @@ def test_a_handover_partner_drives_and_the_variants_learn_only_the_frozen_policy
     everything, _ = EstimatorOnlyPPO._own_windows(SimpleNamespace(handover=None), window)
     assert everything.flatten().tolist() == [0.0, 1.0]
 
-    # the run: the blind partner drives stretches of the frozen vision policy's episodes, nothing of it moves
+    # the run: the blind partner drives stretches of the frozen vision policy's episodes, nothing of it moves.
+    # The source predates handover training (its configuration has no train.handover): today's default fills it.
+    old = torch.load(sources["vision"], weights_only=False)
+    del old["config"]["train"]["handover"]
+    torch.save(old, tmp_path / "old_vision.pt")
     run = tmp_path / "est_ho"
-    last = train.main([*COMMON, "--policy", "vision", "--estimators-only", "1", "--init-from", str(sources["vision"]),
+    last = train.main([*COMMON, "--policy", "vision", "--estimators-only", "1", "--init-from", str(tmp_path / "old_vision.pt"),
                        "--max-iterations", "2", "--run-dir", str(run), "--set", f"train.handover.partner={sources['blind']}",
                        "--set", "train.handover.partner_share=0.5", "--set", "train.handover.mean_partner_steps=2"])
     src, ckpt = load_checkpoint(sources["vision"]), load_checkpoint(last)

@@ -12,6 +12,7 @@ on every free choice.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -322,6 +323,17 @@ def compose(
     return resolved
 
 
+def _fill_missing(section: dict, defaults: Any) -> None:
+    """Add to `section` (in place) every field of the dataclass instance `defaults` it lacks, recursing into
+    nested dataclasses only: a mapping field (reward weights, column shares) is the user's whole value."""
+    for f in dataclasses.fields(defaults):
+        value = getattr(defaults, f.name)
+        if f.name not in section:
+            section[f.name] = to_dict(value)
+        elif dataclasses.is_dataclass(value) and isinstance(section[f.name], dict):
+            _fill_missing(section[f.name], value)
+
+
 def recompose(resolved: dict, run: dict | None = None, overrides: list[str] | tuple[str, ...] = (),
               source: str = "the checkpoint's configuration") -> dict:
     """A checkpoint's resolved dict with new run settings and `--set` overrides (not yet validated): a
@@ -331,6 +343,10 @@ def recompose(resolved: dict, run: dict | None = None, overrides: list[str] | tu
     if missing:
         raise ConfigError(f"{source} lacks the sections {missing}")
     out["run"] = {**out["run"], **(run or {})}
+    # a checkpoint written before a setting existed lacks its key: today's default fills it, so that a
+    # --set of it applies (e.g. train.handover on a policy trained before handover training)
+    for name, cls in (("train", TrainCfg), ("policy", PolicyCfg), ("env", _env_cfg_class())):
+        _fill_missing(out[name], cls())
     for text in overrides:
         path, value = parse_override(text)
         out = apply_override(out, path, value, source=f"--set {text}")
