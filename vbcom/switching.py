@@ -12,10 +12,11 @@ Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot
   blind actions the paper's period is for), so the composite may leave vision at any step: a collision
   met just after a return to vision is answered at once instead of up to T steps later.
 - `confirm` (not in the paper; 1 = the paper's rule): a switch also needs the other policy wanted on
-  `confirm` steps in a row, this one included (counted through a hold). Each estimator rates the states
-  its own policy makes higher, so the rule keeps whichever acts except on one-step blips of the
-  comparison, which made most switches (docs/training_log.md, thirty-second session); confirm > 1
-  ignores them, and answers a real drop `confirm - 1` steps later.
+  `confirm` steps in a row, this one included (counted through a hold), so that a stretch of the
+  comparison shorter than that does not end a phase; a real drop is answered `confirm - 1` steps later.
+  Measured on vision 550 + blind 9,150 (docs/training_log.md, thirty-second session): confirm 3 and 5
+  barely cut the switches (the stretches that end a phase mostly last longer) and raised the quick check
+  by 1.2 and 1.6 points.
 Every episode starts with the vision policy, free to switch at once.
 """
 from __future__ import annotations
