@@ -30,6 +30,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "checkpoints" / "g1"  # the G1 files play.py loads when given no path
 RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
         ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
+RULE_OPTIONS = ("hold", "period", "alpha", "confirm")  # play.py's switching-rule flags that pass through
 # the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
 FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floating", "floating", 1.0)]
 
@@ -53,18 +54,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.jobs < 1:
         p.error(f"--jobs {args.jobs}: must be >= 1")
     methods = args.methods.split(",")
-    # --period is also the alternating control's phase; --hold and --alpha are VB-Com's alone
-    rule = [f"--{name}" for name in ("hold", "period", "alpha", "confirm") if getattr(args, name) is not None
+    # --period is also the alternating control's phase; --hold, --alpha and --confirm are VB-Com's alone
+    rule = [f"--{name}" for name in RULE_OPTIONS if getattr(args, name) is not None
             and not (name == "period" and "alternating" in methods)]
     if rule and "vbcom" not in methods:
         p.error(f"{', '.join(rule)} set VB-Com's switching rule, but --methods {args.methods} has no vbcom; "
                 "add vbcom to --methods or drop them")
-    if args.period is not None and args.period < 1:
-        p.error(f"--period {args.period}: must be a whole number of env steps >= 1")
-    if args.confirm is not None and args.confirm < 1:
-        p.error(f"--confirm {args.confirm}: must be a whole number of env steps >= 1")
-    if args.alpha is not None and args.alpha < 0:
-        p.error(f"--alpha {args.alpha}: must be >= 0")
+    # the values are checked as play.py checks them, before four runs start
+    sys.path.insert(0, str(REPO_ROOT))
+    from play import _rule
+
+    try:
+        _rule(argparse.Namespace(no_threshold=False, max_joint_speed=args.max_joint_speed,
+                                 **{name: getattr(args, name) for name in RULE_OPTIONS}))
+    except ValueError as err:
+        p.error(str(err))
     return args
 
 
@@ -77,7 +81,7 @@ def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> li
         cmd += ["--noisy", args.noisy]
     if "vbcom" in args.methods.split(","):
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
-    for name in ("hold", "period", "alpha", "confirm"):
+    for name in RULE_OPTIONS:
         if getattr(args, name) is not None:
             cmd += [f"--{name}", str(getattr(args, name))]
     return cmd
@@ -117,8 +121,7 @@ def figures(results_csv: Path) -> dict[str, list[float]]:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
-    rule = "".join(f", {name} {getattr(args, name)}" for name in ("hold", "period", "alpha", "confirm")
-                   if getattr(args, name) is not None)
+    rule = "".join(f", {name} {getattr(args, name)}" for name in RULE_OPTIONS if getattr(args, name) is not None)
     print(f"quick check -> {args.out} (vision {args.vision or 'shipped'}, blind {args.blind or 'shipped'}, "
           f"methods {args.methods}{rule}, {args.jobs} at once)", flush=True)
     with ThreadPoolExecutor(args.jobs) as pool:

@@ -77,7 +77,8 @@ def test_a_switching_rule_variant_reaches_play_and_needs_vbcom(tmp_path, capsys)
     for bad, says in ((["--methods", "vision", "--hold", "blind"], "--hold set VB-Com's switching rule"),
                       (["--period", "0"], "--period 0: must be a whole number"),
                       (["--confirm", "0"], "--confirm 0: must be a whole number"),
-                      (["--alpha", "-1"], "--alpha -1.0: must be >= 0")):
+                      (["--alpha", "-1"], "--alpha -1.0: must be a finite number >= 0"),
+                      (["--max-joint-speed", "0"], "--max-joint-speed 0.0: must be a positive number")):
         with pytest.raises(SystemExit):
             quick_check.parse_args(bad)
         assert says in capsys.readouterr().err

@@ -207,10 +207,8 @@ class EstimatorOnlyPPO(VBComPPO):
             from vbcom.symmetry import symmetry_cfg
 
             alg_cfg.update(symmetry_cfg=symmetry_cfg(symmetry, env), augment_estimators=symmetry.augment_estimators)
-        handover = cfg["vbcom"].get("handover")
-        if handover is not None and handover.enabled:  # the partner drives; the estimators learn the rest
-            alg_cfg["handover"] = HandoverPartner(handover.partner, cfg["vbcom"]["robot"], obs, handover.partner_share,
-                                                  handover.mean_partner_steps, device)
+        # with a partner it drives stretches and the estimators learn from the rest (module docstring)
+        alg_cfg["handover"] = HandoverPartner.from_runner_cfg(cfg, obs, device)
         return EstimatorOnlyPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
                                 multi_gpu_cfg=cfg["multi_gpu"], variants=variants, variant_estimators=estimators,
                                 **alg_cfg)

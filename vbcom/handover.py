@@ -86,6 +86,15 @@ class HandoverPartner:
             raise ValueError(f"train.handover.partner {path} was trained on observations {wanted}; this env gives {found}")
         self.schedule = HandoverSchedule(obs[PROPRIO].shape[0], partner_share, mean_partner_steps, device)
 
+    @classmethod
+    def from_runner_cfg(cls, cfg: dict, obs: TensorDict, device: str) -> "HandoverPartner | None":
+        """The partner that the runner's dict (vbcom.runner, `cfg["vbcom"]["handover"]`) names; None when off."""
+        handover = cfg["vbcom"].get("handover")
+        if handover is None or not handover.enabled:
+            return None
+        return cls(handover.partner, cfg["vbcom"]["robot"], obs, handover.partner_share, handover.mean_partner_steps,
+                   device)
+
     @torch.no_grad()
     def drive(self, obs: TensorDict, learner_actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(the actions the env executes, the mask of the envs the partner drove)."""

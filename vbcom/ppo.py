@@ -340,9 +340,6 @@ class VBComPPO(PPO):
             from vbcom.symmetry import symmetry_cfg
 
             alg_cfg.update(symmetry_cfg=symmetry_cfg(symmetry, env), augment_estimators=symmetry.augment_estimators)
-        handover = cfg["vbcom"].get("handover")
-        if handover is not None and handover.enabled:
-            alg_cfg["handover"] = HandoverPartner(handover.partner, cfg["vbcom"]["robot"], obs, handover.partner_share,
-                                                  handover.mean_partner_steps, device)
+        alg_cfg["handover"] = HandoverPartner.from_runner_cfg(cfg, obs, device)
         return VBComPPO(nets.actor, nets.critic, storage, nets.return_estimator, device=device,
                         multi_gpu_cfg=cfg["multi_gpu"], **alg_cfg)
