@@ -5,6 +5,7 @@
                    [--levels 0,0.3,0.7,1.0] [--terrains gap,hurdle,obstacle] [--repeats 3] [--episodes 10]
                    [--out runs/eval] [--seed 0] [--ablation alpha|period] [--variant "RE(50)=V.pt,B.pt" ...]
                    [--late-obstacle STEP] [--hold both|blind] [--period STEPS] [--confirm STEPS]
+                   [--return-margin M] [--backoff F]
                    [--export vbcom.pt]
                    [--calibrate-guard [--write]] [--return-accuracy] [--terrain-levels 0,0.33,0.67,1]
 
@@ -86,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "50 steps = 1 s for the shipped files)")
     p.add_argument("--confirm", type=int, metavar="STEPS", help="steps in a row the other policy must be wanted "
                    "before a VB-Com switch (default 1: the paper's rule; not in the paper, vbcom/switching.py)")
+    p.add_argument("--return-margin", type=float, metavar="M", help="VB-Com goes back from blind to vision only if "
+                   "smoothed G_v > G_b + M (default 0: the paper's rule; not in the paper, vbcom/switching.py)")
+    p.add_argument("--backoff", type=float, metavar="F", help="the k-th VB-Com switch to blind of an episode holds "
+                   "period * F**k steps (default 1: the paper's rule; not in the paper, vbcom/switching.py)")
     p.add_argument("--out", default="runs/eval", help="output folder")
     p.add_argument("--title", default="VB-Com evaluation", help="heading of table.md")
     p.add_argument("--note", default="", help="a line added under the table heading and every figure")
@@ -150,7 +155,8 @@ def _load_checkpoints(args) -> dict:
 
 # SwitchCfg option -> the play.py flag that sets it (_rule)
 RULE_FLAGS = {"alpha": "--alpha/--no-threshold", "max_joint_speed": "--max-joint-speed", "hold": "--hold",
-              "period": "--period", "confirm": "--confirm"}
+              "period": "--period", "confirm": "--confirm",
+              "return_margin": "--return-margin", "backoff": "--backoff"}
 
 
 def _rule(args) -> dict:
@@ -166,6 +172,10 @@ def _rule(args) -> dict:
                          "(leave it out for the checkpoint's T)")
     if args.confirm is not None and args.confirm < 1:
         raise ValueError(f"--confirm {args.confirm}: must be a whole number of env steps >= 1 (1: the paper's rule)")
+    if args.return_margin is not None and not (math.isfinite(args.return_margin) and args.return_margin >= 0):
+        raise ValueError(f"--return-margin {args.return_margin}: must be a finite number >= 0 (0: the paper's rule)")
+    if args.backoff is not None and not (math.isfinite(args.backoff) and args.backoff >= 1):
+        raise ValueError(f"--backoff {args.backoff}: must be a finite number >= 1 (1: the paper's rule)")
     rule = {}
     if args.no_threshold:
         rule["alpha"] = None
@@ -179,6 +189,10 @@ def _rule(args) -> dict:
         rule["period"] = args.period
     if args.confirm is not None:
         rule["confirm"] = args.confirm
+    if args.return_margin is not None:
+        rule["return_margin"] = args.return_margin
+    if args.backoff is not None:
+        rule["backoff"] = args.backoff
     return rule
 
 

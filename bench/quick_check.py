@@ -30,7 +30,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "checkpoints" / "g1"  # the G1 files play.py loads when given no path
 RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
         ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
-RULE_OPTIONS = ("hold", "period", "alpha", "confirm")  # play.py's switching-rule flags that pass through
+RULE_OPTIONS = ("hold", "period", "alpha", "confirm", "return_margin", "backoff")  # play.py's switching-rule flags that pass through
 # the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
 FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floating", "floating", 1.0)]
 
@@ -47,6 +47,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--alpha", type=float, help="play.py --alpha: VB-Com's threshold G_th = mean G_b - alpha")
     p.add_argument("--confirm", type=int, metavar="STEPS", help="play.py --confirm: steps in a row a VB-Com switch "
                    "must be wanted")
+    p.add_argument("--return-margin", type=float, metavar="M", help="play.py --return-margin: from blind, VB-Com "
+                   "goes back to vision only if smoothed G_v > G_b + M")
+    p.add_argument("--backoff", type=float, metavar="F", help="play.py --backoff: the k-th VB-Com switch to blind "
+                   "of an episode holds period * F**k steps")
     p.add_argument("--jobs", type=int, default=2, help="play.py runs at once, one core each (2)")
     p.add_argument("--out", type=Path, default=Path("/tmp/qc/check"), help="folder of the four runs")
     p.add_argument("--rerun", action="store_true", help="re-run runs whose results.csv exists")
@@ -55,7 +59,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--jobs {args.jobs}: must be >= 1")
     methods = args.methods.split(",")
     # --period is also the alternating control's phase; --hold, --alpha and --confirm are VB-Com's alone
-    rule = [f"--{name}" for name in RULE_OPTIONS if getattr(args, name) is not None
+    rule = [f"--{name.replace('_', '-')}" for name in RULE_OPTIONS if getattr(args, name) is not None
             and not (name == "period" and "alternating" in methods)]
     if rule and "vbcom" not in methods:
         p.error(f"{', '.join(rule)} set VB-Com's switching rule, but --methods {args.methods} has no vbcom; "
@@ -83,7 +87,7 @@ def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> li
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
     for name in RULE_OPTIONS:
         if getattr(args, name) is not None:
-            cmd += [f"--{name}", str(getattr(args, name))]
+            cmd += [f"--{name.replace('_', '-')}", str(getattr(args, name))]
     return cmd
 
 

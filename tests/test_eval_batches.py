@@ -133,6 +133,16 @@ def test_confirm_option_reaches_the_switching_rule(checkpoints):
     assert _vbcom_rule(checkpoints, "--confirm", "3").confirm == 3
 
 
+def test_return_margin_option_reaches_the_switching_rule(checkpoints):
+    assert _vbcom_rule(checkpoints).return_margin == 0.0  # the paper's rule unless asked
+    assert _vbcom_rule(checkpoints, "--return-margin", "0.25").return_margin == 0.25
+
+
+def test_backoff_option_reaches_the_switching_rule(checkpoints):
+    assert _vbcom_rule(checkpoints).backoff == 1.0  # the paper's rule unless asked
+    assert _vbcom_rule(checkpoints, "--backoff", "2").backoff == 2.0
+
+
 def test_period_option_overrides_the_checkpoints_T(tmp_path):
     from tiny_checkpoint import tiny_checkpoint
 

@@ -71,12 +71,19 @@ def test_a_switching_rule_variant_reaches_play_and_needs_vbcom(tmp_path, capsys)
     alternating = quick_check.parse_args(["--methods", "alternating", "--period", "25"])
     assert quick_check.play_command(alternating, "quick_check.yaml", 0, tmp_path)[-2:] == ["--period", "25"]
     plain = quick_check.play_command(quick_check.parse_args([]), "quick_check.yaml", 0, tmp_path)
-    assert not {"--hold", "--period", "--alpha", "--confirm"} & set(plain)
+    assert not {"--hold", "--period", "--alpha", "--confirm", "--return-margin", "--backoff"} & set(plain)
     confirm = quick_check.parse_args(["--confirm", "3"])
     assert quick_check.play_command(confirm, "quick_check.yaml", 0, tmp_path)[-2:] == ["--confirm", "3"]
+    margin = quick_check.parse_args(["--return-margin", "0.2"])  # play.py's spelling of the flag
+    assert quick_check.play_command(margin, "quick_check.yaml", 0, tmp_path)[-2:] == ["--return-margin", "0.2"]
+    backoff = quick_check.parse_args(["--backoff", "2"])
+    assert quick_check.play_command(backoff, "quick_check.yaml", 0, tmp_path)[-2:] == ["--backoff", "2.0"]
     for bad, says in ((["--methods", "vision", "--hold", "blind"], "--hold set VB-Com's switching rule"),
                       (["--period", "0"], "--period 0: must be a whole number"),
                       (["--confirm", "0"], "--confirm 0: must be a whole number"),
+                      (["--return-margin", "-1"], "--return-margin -1.0: must be a finite number >= 0"),
+                      (["--backoff", "0"], "--backoff 0.0: must be a finite number >= 1"),
+                      (["--methods", "vision", "--return-margin", "0.2"], "--return-margin set VB-Com's"),
                       (["--alpha", "-1"], "--alpha -1.0: must be a finite number >= 0"),
                       (["--max-joint-speed", "0"], "--max-joint-speed 0.0: must be a positive number")):
         with pytest.raises(SystemExit):

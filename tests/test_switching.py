@@ -99,13 +99,16 @@ def test_batched_robots_are_independent_and_reset_clears_windows():
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.parametrize("hold,confirm", [("both", 1), ("blind", 1), ("both", 2)])
-def test_rule_is_scriptable_with_the_same_choices(hold, confirm):
+@pytest.mark.parametrize("hold,confirm,margin,backoff", [("both", 1, 0.0, 1.0), ("blind", 1, 0.0, 1.0),
+                                                         ("both", 2, 0.0, 1.0), ("both", 1, 0.5, 1.0),
+                                                         ("both", 1, 0.0, 3.0)])
+def test_rule_is_scriptable_with_the_same_choices(hold, confirm, margin, backoff):
     gv = GV + [6.0, 6.0] + [10.0] * 5  # a second, two-step collision 11 steps after the first
     gb = GB + [5.0, 5.0] + [9.0] * 5
-    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold, confirm=confirm)
+    rule = SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold, confirm=confirm,
+                      return_margin=margin, backoff=backoff)
     scripted = torch.jit.script(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, hold=hold,
-                                           confirm=confirm))
+                                           confirm=confirm, return_margin=margin, backoff=backoff))
     assert _run(scripted, gv, gb) == _run(rule, gv, gb)
 
 
@@ -127,7 +130,55 @@ def test_confirm_ignores_a_one_step_blip_and_answers_a_lasting_drop_a_step_later
     assert _run(paper, gv, gb) == [V] * 10 + [B] * 5 + [V] * 5
 
 
+def test_return_margin_delays_only_the_way_back_to_vision():
+    # the collision of GV/GB; the paper's rule returns to vision at 13 (test above). With margin 0.5, step 13
+    # (smoothed G_v = (10,6,10,10,10) -> 9.2) and 14 (9.2) do not beat G_b + 0.5 = 9.5; step 15 (10 > 9.5,
+    # G_th = mean(5,9,9,9,9) - 0.5 = 7.7 < 9) goes back.
+    assert _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, return_margin=0.5), GV, GB) == \
+        [V] * 10 + [B] * 5 + [V] * 5
+    # margin 1.5: G_v 10 never beats 9 + 1.5, so blind keeps the rest; yet vision kept steps 0-9, where the
+    # margin is 1 < 1.5: leaving vision still needs smoothed G_v <= G_b (or G_b <= G_th)
+    assert _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, return_margin=1.5), GV, GB) == \
+        [V] * 10 + [B] * 10
+    assert _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0, return_margin=0.0), GV, GB) == \
+        _run(SwitchRule(1, window=5, alpha=0.5, period=3, max_joint_speed=10.0), GV, GB)  # 0 = the paper's rule
+
+
+# window 1 and no threshold: the rule wants whichever estimate is higher; here blind on even steps, vision on odd
+FLIP_GV = [0.0, 1.0] * 12 + [0.0]
+FLIP_GB = [1.0, 0.0] * 12 + [1.0]
+
+
+def test_backoff_lengthens_each_blind_hold_of_an_episode():
+    rule = SwitchRule(1, window=1, alpha=None, period=2, max_joint_speed=10.0, backoff=2.0)
+    got = "".join("V" if c else "B" for c in _run(rule, FLIP_GV, FLIP_GB))
+    # step 0: blind (1st switch to blind, held 2 * 2**0 = 2 steps: 1, 2), vision at 3 (held 4, 5);
+    # blind at 6 (2nd: 2 * 2 = 4 steps, 7-10), vision at 11 (12, 13); blind at 14 (3rd: 8 steps, 15-22),
+    # vision at 23; a switch to vision always holds the period (2)
+    assert got == "BBB" + "VVV" + "BBBBB" + "VVV" + "BBBBBBBBB" + "VV"
+    paper = "".join("V" if c else "B" for c in _run(SwitchRule(1, window=1, alpha=None, period=2,
+                                                               max_joint_speed=10.0), FLIP_GV, FLIP_GB))
+    assert paper == "BBBVVV" * 4 + "B"  # every hold 2 steps: blind at 0, 6, 12, 18, 24
+    assert _run(SwitchRule(1, window=1, alpha=None, period=2, max_joint_speed=10.0, backoff=1.0),
+                FLIP_GV, FLIP_GB) == [c == "V" for c in paper]  # 1 = the paper's rule
+
+
+def test_backoff_starts_again_at_the_period_after_a_reset():
+    rule = SwitchRule(1, window=1, alpha=None, period=2, max_joint_speed=10.0, backoff=2.0)
+    _run(rule, FLIP_GV[:7], FLIP_GB[:7])  # two switches to blind (steps 0 and 6)
+    assert rule.blind_switches.tolist() == [2] and rule.hold_len.tolist() == [4]
+    rule.reset()
+    got = "".join("V" if c else "B" for c in _run(rule, FLIP_GV[:7], FLIP_GB[:7]))
+    assert got == "BBBVVVB"  # the first blind hold of the new episode is 2 steps again
+
+
 def test_cfg_validation():
+    for bad in (0.5, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="backoff"):
+            from_dict(SwitchCfg, {"backoff": bad})
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="return_margin"):
+            from_dict(SwitchCfg, {"return_margin": bad})
     with pytest.raises(ConfigError, match="confirm"):
         from_dict(SwitchCfg, {"confirm": 0})
     with pytest.raises(ConfigError, match="period"):

@@ -17,10 +17,20 @@ Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot
   Measured on vision 550 + blind 9,150 (docs/training_log.md, thirty-second session): confirm 3 and 5
   barely cut the switches (the stretches that end a phase mostly last longer) and raised the quick check
   by 1.2 and 1.6 points.
+- `return_margin` (not in the paper; 0 = the paper's rule): while blind acts, vision is wanted only if
+  smoothed G_v > G_b + return_margin (a hysteresis band: leaving vision still needs only smoothed G_v <= G_b
+  or G_b <= G_th). Why: each estimator rates its own policy's motion higher, and under a lying map the margin
+  while blind acts sits near 0, so at the end of every blind hold the composite handed a lying map back to
+  vision, which then acted on it for a whole hold (docs/training_log.md, thirty-third session).
+- `backoff` (not in the paper; 1 = the paper's rule): the k-th switch to blind of an episode (k = 0, 1, ...)
+  holds period * backoff**k steps, so that a composite that keeps leaving vision stays blind longer each
+  time: a lying map lasts (here: the whole episode), and on the gap courses each handover is a risk of its
+  own, while on courses where vision does well it is seldom left at all. A switch to vision holds `period`.
 Every episode starts with the vision policy, free to switch at once.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Dict, Optional
 
@@ -41,6 +51,8 @@ class SwitchCfg:
     max_joint_speed: float = 10.0
     hold: str = "both"  # both: every switch holds for the period; blind: only a switch to blind (see above)
     confirm: int = 1  # steps in a row the other policy must be wanted before a switch (1: the paper's rule)
+    return_margin: float = 0.0  # back to vision only if smoothed G_v > G_b + this (0: the paper's rule)
+    backoff: float = 1.0  # the k-th switch to blind of an episode holds period * backoff**k (1: the paper's rule)
 
     def __post_init__(self) -> None:
         if self.hold not in HOLDS:
@@ -55,13 +67,18 @@ class SwitchCfg:
             raise ValueError(f"max_joint_speed must be > 0 rad/s, got {self.max_joint_speed}")
         if self.confirm < 1:
             raise ValueError(f"confirm must be >= 1 step (1: the paper's rule), got {self.confirm}")
+        if not (math.isfinite(self.return_margin) and self.return_margin >= 0):
+            raise ValueError(f"return_margin must be a finite number >= 0 (0: the paper's rule), got {self.return_margin}")
+        if not (math.isfinite(self.backoff) and self.backoff >= 1):
+            raise ValueError(f"backoff must be a finite number >= 1 (1: the paper's rule), got {self.backoff}")
 
 
 class SwitchRule(nn.Module):
     """Stateful batched rule: `forward(g_v, g_b, joint_speed) -> use_vision (N,) bool`."""
 
     def __init__(self, num_envs: int, window: int = 5, alpha: Optional[float] = 0.5, period: int = 50,
-                 max_joint_speed: float = 10.0, hold: str = "both", confirm: int = 1):
+                 max_joint_speed: float = 10.0, hold: str = "both", confirm: int = 1,
+                 return_margin: float = 0.0, backoff: float = 1.0):
         super().__init__()
         if period < 1 or window < 1 or confirm < 1:
             raise ValueError(f"period, window and confirm must be >= 1, got period={period}, window={window}, "
@@ -75,12 +92,20 @@ class SwitchRule(nn.Module):
         self.period = int(period)
         self.max_joint_speed = float(max_joint_speed)
         self.confirm = int(confirm)
+        if not (math.isfinite(return_margin) and return_margin >= 0):
+            raise ValueError(f"return_margin must be a finite number >= 0, got {return_margin}")
+        self.return_margin = float(return_margin)
+        if not (math.isfinite(backoff) and backoff >= 1):
+            raise ValueError(f"backoff must be a finite number >= 1, got {backoff}")
+        self.backoff = float(backoff)
         n = int(num_envs)
         self.register_buffer("gv_hist", torch.zeros(n, self.window))  # oldest first
         self.register_buffer("gb_hist", torch.zeros(n, self.window))
         self.register_buffer("count", torch.zeros(n, dtype=torch.long))  # valid entries in the windows
         self.register_buffer("since_switch", torch.full((n,), self.period, dtype=torch.long))
         self.register_buffer("use_vision", torch.ones(n, dtype=torch.bool))
+        self.register_buffer("hold_len", torch.full((n,), self.period, dtype=torch.long))  # this phase's hold
+        self.register_buffer("blind_switches", torch.zeros(n, dtype=torch.long))  # switches to blind this episode
         self.register_buffer("streak", torch.zeros(n, dtype=torch.long))  # steps in a row the other is wanted
         # per-step diagnostics (the last step's values)
         self.register_buffer("g_v", torch.zeros(n))
@@ -99,6 +124,8 @@ class SwitchRule(nn.Module):
         self.count[env_ids] = 0
         self.since_switch[env_ids] = self.period
         self.use_vision[env_ids] = True
+        self.hold_len[env_ids] = self.period
+        self.blind_switches[env_ids] = 0
         self.streak[env_ids] = 0
         self.switched[env_ids] = False
 
@@ -121,11 +148,13 @@ class SwitchRule(nn.Module):
         n_now = self.count.clamp(max=w).unsqueeze(1)
         now_valid = (slots >= w - n_now).to(g_v.dtype)
         g_v_smooth = (self.gv_hist * now_valid).sum(1) / n_now.squeeze(1).to(g_v.dtype)
-        wanted = g_v_smooth > g_b
+        # hysteresis: from blind, vision must beat G_b by return_margin (0 on a vision step)
+        margin = torch.where(self.use_vision, torch.zeros_like(g_b), torch.full_like(g_b, self.return_margin))
+        wanted = g_v_smooth > g_b + margin
         if self.use_threshold:
             wanted = wanted & (g_b > g_th)
         self.since_switch.add_(1)
-        held = self.since_switch <= self.period
+        held = self.since_switch <= self.hold_len
         if not self.hold_vision:  # a vision phase may end at any step
             held = held & ~self.use_vision
         other = wanted != self.use_vision
@@ -135,6 +164,15 @@ class SwitchRule(nn.Module):
         self.use_vision.copy_(torch.where(switch, wanted, self.use_vision))
         self.streak.copy_(torch.where(switch, torch.zeros_like(self.streak), self.streak))
         self.since_switch.copy_(torch.where(switch, torch.ones_like(self.since_switch), self.since_switch))
+        # the hold of the phase a switch starts: period, times backoff**k for the k-th switch to blind (capped
+        # at 1e6 steps, longer than any episode, so that the power cannot overflow)
+        to_blind = switch & ~wanted
+        blind_hold = (self.period * torch.pow(torch.full_like(g_b, self.backoff), self.blind_switches.to(g_b.dtype)))
+        blind_hold = blind_hold.clamp(max=1.0e6).round().to(torch.long)
+        self.hold_len.copy_(torch.where(switch, torch.where(to_blind, blind_hold, torch.full_like(self.hold_len,
+                                                                                                  self.period)),
+                                        self.hold_len))
+        self.blind_switches.add_(to_blind.to(torch.long))
         self.g_v.copy_(g_v)
         self.g_b.copy_(g_b)
         self.g_v_smooth.copy_(g_v_smooth)

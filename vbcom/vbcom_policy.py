@@ -36,12 +36,12 @@ class VBComPolicy(nn.Module):
         self.qd_stop = int(joint_vel_slice[1])
         self.joint_vel_scale = float(joint_vel_scale)
         self.rule = SwitchRule(num_envs, rule.window, rule.alpha, period, rule.max_joint_speed, rule.hold,
-                               rule.confirm)
+                               rule.confirm, rule.return_margin, rule.backoff)
 
     @classmethod
     def from_checkpoints(cls, vision_path, blind_path, num_envs: int = 1, **rule_options: Any) -> "VBComPolicy":
         """Load a vision and a blind checkpoint (same robot) and compose them; `rule_options` are
-        `SwitchCfg` fields (window, alpha, period, max_joint_speed, hold, confirm). period None = the estimator's T;
+        `SwitchCfg` fields (window, alpha, period, max_joint_speed, hold, confirm, return_margin, backoff). period None = the estimator's T;
         max_joint_speed not given = the guard stored in the vision checkpoint (play.py --calibrate-guard
         --write, or ship.py), else SwitchCfg's default."""
         from vbcom.checkpoint import load_policy  # the training layer's loader
