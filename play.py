@@ -176,23 +176,10 @@ def _rule(args) -> dict:
         raise ValueError(f"--return-margin {args.return_margin}: must be a finite number >= 0 (0: the paper's rule)")
     if args.backoff is not None and not (math.isfinite(args.backoff) and args.backoff >= 1):
         raise ValueError(f"--backoff {args.backoff}: must be a finite number >= 1 (1: the paper's rule)")
-    rule = {}
-    if args.no_threshold:
-        rule["alpha"] = None
-    elif args.alpha is not None:
-        rule["alpha"] = args.alpha
-    if args.max_joint_speed is not None:
-        rule["max_joint_speed"] = args.max_joint_speed
-    if args.hold is not None:
-        rule["hold"] = args.hold
-    if args.period is not None:
-        rule["period"] = args.period
-    if args.confirm is not None:
-        rule["confirm"] = args.confirm
-    if args.return_margin is not None:
-        rule["return_margin"] = args.return_margin
-    if args.backoff is not None:
-        rule["backoff"] = args.backoff
+    rule = {"alpha": None} if args.no_threshold else {}  # --alpha with it is refused above
+    for key in RULE_FLAGS:  # SwitchCfg options in the flags' order (the "does not use" line names them so)
+        if getattr(args, key) is not None:
+            rule[key] = getattr(args, key)
     return rule
 
 

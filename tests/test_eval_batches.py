@@ -138,6 +138,12 @@ def test_return_margin_option_reaches_the_switching_rule(checkpoints):
     assert _vbcom_rule(checkpoints, "--return-margin", "0.25").return_margin == 0.25
 
 
+def test_threshold_options_reach_the_switching_rule(checkpoints):
+    assert _vbcom_rule(checkpoints).use_threshold and _vbcom_rule(checkpoints).alpha == 0.5  # the paper's
+    assert _vbcom_rule(checkpoints, "--alpha", "0.3").alpha == 0.3
+    assert not _vbcom_rule(checkpoints, "--no-threshold").use_threshold
+
+
 def test_backoff_option_reaches_the_switching_rule(checkpoints):
     assert _vbcom_rule(checkpoints).backoff == 1.0  # the paper's rule unless asked
     assert _vbcom_rule(checkpoints, "--backoff", "2").backoff == 2.0
