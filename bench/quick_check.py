@@ -2,7 +2,7 @@
 
   python bench/quick_check.py --vision RUN/model_N.pt [--blind B.pt] [--noisy N.pt]
       [--methods vbcom,vision] [--max-joint-speed 15.35] [--hold both|blind] [--period STEPS] [--alpha A]
-      [--confirm STEPS]
+      [--confirm STEPS] [--return-margin M] [--backoff F]
       [--jobs 2] [--out /tmp/qc/NAME]
 
 Runs `play.py --cfg cfg/eval/quick_check.yaml` (TL 1) and `cfg/eval/quick_check_level0.yaml` (TL 0), each
@@ -12,9 +12,9 @@ mean over the 12 figures: the number docs/training_log.md and the model cards qu
 mean". A vision or blind path left out is the shipped G1 file (checkpoints/g1/). The guard is fixed
 (default 15.35 rad/s) so that candidates from runs/, which carry no calibrated one, compare on one guard.
 A run whose results.csv already exists under --out is read, not re-run (--rerun to force): a stopped
-check resumes. --hold, --period, --alpha and --confirm pass VB-Com's switching rule on to play.py (left
-out: the rule play.py reads from the checkpoints, the paper's), so a rule variant is checked on the same
-courses.
+check resumes. --hold, --period, --alpha, --confirm, --return-margin and --backoff pass VB-Com's switching
+rule on to play.py (left out: the rule play.py reads from the checkpoints, the paper's), so a rule variant
+is checked on the same courses.
 Not a test: prints figures.
 """
 from __future__ import annotations
@@ -30,7 +30,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "checkpoints" / "g1"  # the G1 files play.py loads when given no path
 RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
         ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
-RULE_OPTIONS = ("hold", "period", "alpha", "confirm", "return_margin", "backoff")  # play.py's switching-rule flags that pass through
+# play.py's switching-rule options that pass through (flag: --name with "-" for "_")
+RULE_OPTIONS = ("hold", "period", "alpha", "confirm", "return_margin", "backoff")
 # the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
 FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floating", "floating", 1.0)]
 
@@ -58,7 +59,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.jobs < 1:
         p.error(f"--jobs {args.jobs}: must be >= 1")
     methods = args.methods.split(",")
-    # --period is also the alternating control's phase; --hold, --alpha and --confirm are VB-Com's alone
+    # --period is also the alternating control's phase; the other rule options are VB-Com's alone
     rule = [f"--{name.replace('_', '-')}" for name in RULE_OPTIONS if getattr(args, name) is not None
             and not (name == "period" and "alternating" in methods)]
     if rule and "vbcom" not in methods:

@@ -21,11 +21,15 @@ Per step, with the estimated returns G_v (vision) and G_b (blind) of every robot
   smoothed G_v > G_b + return_margin (a hysteresis band: leaving vision still needs only smoothed G_v <= G_b
   or G_b <= G_th). Why: each estimator rates its own policy's motion higher, and under a lying map the margin
   while blind acts sits near 0, so at the end of every blind hold the composite handed a lying map back to
-  vision, which then acted on it for a whole hold (docs/training_log.md, thirty-third session).
+  vision, which then acted on it for a whole hold (docs/training_log.md, thirty-third session). Measured
+  there on vision 960 + blind 9,150: 0.2 and 0.5 raised the quick check by 1.3 and 0.6 points only, as the
+  margins at a return overlap between a true and a lying map.
 - `backoff` (not in the paper; 1 = the paper's rule): the k-th switch to blind of an episode (k = 0, 1, ...)
   holds period * backoff**k steps, so that a composite that keeps leaving vision stays blind longer each
   time: a lying map lasts (here: the whole episode), and on the gap courses each handover is a risk of its
   own, while on courses where vision does well it is seldom left at all. A switch to vision holds `period`.
+  Measured there: with hold "both", backoff 2 / 4 raised the quick check by 1.0 / 2.3 points (each return
+  to vision still lasts a hold); with hold "blind" and period 100, backoff 2 took it from 64.34 to 66.02.
 Every episode starts with the vision policy, free to switch at once.
 """
 from __future__ import annotations
@@ -68,7 +72,8 @@ class SwitchCfg:
         if self.confirm < 1:
             raise ValueError(f"confirm must be >= 1 step (1: the paper's rule), got {self.confirm}")
         if not (math.isfinite(self.return_margin) and self.return_margin >= 0):
-            raise ValueError(f"return_margin must be a finite number >= 0 (0: the paper's rule), got {self.return_margin}")
+            raise ValueError(f"return_margin must be a finite number >= 0 (0: the paper's rule), "
+                             f"got {self.return_margin}")
         if not (math.isfinite(self.backoff) and self.backoff >= 1):
             raise ValueError(f"backoff must be a finite number >= 1 (1: the paper's rule), got {self.backoff}")
 
@@ -167,8 +172,9 @@ class SwitchRule(nn.Module):
         # the hold of the phase a switch starts: period, times backoff**k for the k-th switch to blind (capped
         # at 1e6 steps, longer than any episode, so that the power cannot overflow)
         to_blind = switch & ~wanted
-        blind_hold = (self.period * torch.pow(torch.full_like(g_b, self.backoff), self.blind_switches.to(g_b.dtype)))
-        blind_hold = blind_hold.clamp(max=1.0e6).round().to(torch.long)
+        k = self.blind_switches.to(torch.float32)  # float32 whatever the estimates' dtype: exact up to 1e6
+        blind_hold = (self.period * torch.pow(torch.full_like(k, self.backoff), k)).clamp(max=1.0e6)
+        blind_hold = blind_hold.round().to(torch.long)
         self.hold_len.copy_(torch.where(switch, torch.where(to_blind, blind_hold, torch.full_like(self.hold_len,
                                                                                                   self.period)),
                                         self.hold_len))

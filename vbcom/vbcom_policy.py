@@ -41,9 +41,9 @@ class VBComPolicy(nn.Module):
     @classmethod
     def from_checkpoints(cls, vision_path, blind_path, num_envs: int = 1, **rule_options: Any) -> "VBComPolicy":
         """Load a vision and a blind checkpoint (same robot) and compose them; `rule_options` are
-        `SwitchCfg` fields (window, alpha, period, max_joint_speed, hold, confirm, return_margin, backoff). period None = the estimator's T;
-        max_joint_speed not given = the guard stored in the vision checkpoint (play.py --calibrate-guard
-        --write, or ship.py), else SwitchCfg's default."""
+        `SwitchCfg` fields (window, alpha, period, max_joint_speed, hold, confirm, return_margin, backoff).
+        period None = the estimator's T; max_joint_speed not given = the guard stored in the vision checkpoint
+        (play.py --calibrate-guard --write, or ship.py), else SwitchCfg's default."""
         from vbcom.checkpoint import load_policy  # the training layer's loader
 
         vision, blind = load_policy(vision_path), load_policy(blind_path)
