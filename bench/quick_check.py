@@ -30,10 +30,15 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = REPO_ROOT / "checkpoints" / "g1"  # the G1 files play.py loads when given no path
 RUNS = [("TL 1 s0", "quick_check.yaml", 0), ("TL 0 s0", "quick_check_level0.yaml", 0),
         ("TL 1 s1", "quick_check.yaml", 1), ("TL 0 s1", "quick_check_level0.yaml", 1)]
-# play.py's switching-rule options that pass through (flag: --name with "-" for "_")
-RULE_OPTIONS = ("hold", "period", "alpha", "confirm", "return_margin", "backoff")
+RULE_OPTIONS = ("hold", "period", "alpha", "confirm", "return_margin", "backoff")  # play.py's, passed through
+
 # the three figures of a run: (label, noise, level); level 0 is the clean map whatever the noise type
 FIGURES = [("0 %", None, 0.0), ("100 % forward", "forward", 1.0), ("100 % floating", "floating", 1.0)]
+
+
+def _flag(option: str) -> str:
+    """play.py's flag of a RULE_OPTIONS name: return_margin -> --return-margin."""
+    return "--" + option.replace("_", "-")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -60,7 +65,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--jobs {args.jobs}: must be >= 1")
     methods = args.methods.split(",")
     # --period is also the alternating control's phase; the other rule options are VB-Com's alone
-    rule = [f"--{name.replace('_', '-')}" for name in RULE_OPTIONS if getattr(args, name) is not None
+    rule = [_flag(name) for name in RULE_OPTIONS if getattr(args, name) is not None
             and not (name == "period" and "alternating" in methods)]
     if rule and "vbcom" not in methods:
         p.error(f"{', '.join(rule)} set VB-Com's switching rule, but --methods {args.methods} has no vbcom; "
@@ -88,7 +93,7 @@ def play_command(args: argparse.Namespace, cfg: str, seed: int, out: Path) -> li
         cmd += ["--max-joint-speed", str(args.max_joint_speed)]
     for name in RULE_OPTIONS:
         if getattr(args, name) is not None:
-            cmd += [f"--{name.replace('_', '-')}", str(getattr(args, name))]
+            cmd += [_flag(name), str(getattr(args, name))]
     return cmd
 
 

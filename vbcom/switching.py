@@ -45,6 +45,13 @@ from torch import nn
 HOLDS = ("both", "blind")
 
 
+def check_at_least(name: str, value: float, low: float) -> float:
+    """`value` as a float if it is finite and >= `low` (the paper's rule), else ValueError naming `name`."""
+    if not (math.isfinite(value) and value >= low):
+        raise ValueError(f"{name} must be a finite number >= {low:g} ({low:g}: the paper's rule), got {value}")
+    return float(value)
+
+
 @dataclass
 class SwitchCfg:
     window: int = 5  # steps, G_v smoothing window and G_th averaging window (the paper's 5)
@@ -71,11 +78,8 @@ class SwitchCfg:
             raise ValueError(f"max_joint_speed must be > 0 rad/s, got {self.max_joint_speed}")
         if self.confirm < 1:
             raise ValueError(f"confirm must be >= 1 step (1: the paper's rule), got {self.confirm}")
-        if not (math.isfinite(self.return_margin) and self.return_margin >= 0):
-            raise ValueError(f"return_margin must be a finite number >= 0 (0: the paper's rule), "
-                             f"got {self.return_margin}")
-        if not (math.isfinite(self.backoff) and self.backoff >= 1):
-            raise ValueError(f"backoff must be a finite number >= 1 (1: the paper's rule), got {self.backoff}")
+        check_at_least("return_margin", self.return_margin, 0.0)
+        check_at_least("backoff", self.backoff, 1.0)
 
 
 class SwitchRule(nn.Module):
@@ -97,19 +101,14 @@ class SwitchRule(nn.Module):
         self.period = int(period)
         self.max_joint_speed = float(max_joint_speed)
         self.confirm = int(confirm)
-        if not (math.isfinite(return_margin) and return_margin >= 0):
-            raise ValueError(f"return_margin must be a finite number >= 0, got {return_margin}")
-        self.return_margin = float(return_margin)
-        if not (math.isfinite(backoff) and backoff >= 1):
-            raise ValueError(f"backoff must be a finite number >= 1, got {backoff}")
-        self.backoff = float(backoff)
+        self.return_margin = check_at_least("return_margin", return_margin, 0.0)
+        self.backoff = check_at_least("backoff", backoff, 1.0)
         n = int(num_envs)
         self.register_buffer("gv_hist", torch.zeros(n, self.window))  # oldest first
         self.register_buffer("gb_hist", torch.zeros(n, self.window))
         self.register_buffer("count", torch.zeros(n, dtype=torch.long))  # valid entries in the windows
         self.register_buffer("since_switch", torch.full((n,), self.period, dtype=torch.long))
         self.register_buffer("use_vision", torch.ones(n, dtype=torch.bool))
-        self.register_buffer("hold_len", torch.full((n,), self.period, dtype=torch.long))  # this phase's hold
         self.register_buffer("blind_switches", torch.zeros(n, dtype=torch.long))  # switches to blind this episode
         self.register_buffer("streak", torch.zeros(n, dtype=torch.long))  # steps in a row the other is wanted
         # per-step diagnostics (the last step's values)
@@ -129,7 +128,6 @@ class SwitchRule(nn.Module):
         self.count[env_ids] = 0
         self.since_switch[env_ids] = self.period
         self.use_vision[env_ids] = True
-        self.hold_len[env_ids] = self.period
         self.blind_switches[env_ids] = 0
         self.streak[env_ids] = 0
         self.switched[env_ids] = False
@@ -154,12 +152,11 @@ class SwitchRule(nn.Module):
         now_valid = (slots >= w - n_now).to(g_v.dtype)
         g_v_smooth = (self.gv_hist * now_valid).sum(1) / n_now.squeeze(1).to(g_v.dtype)
         # hysteresis: from blind, vision must beat G_b by return_margin (0 on a vision step)
-        margin = torch.where(self.use_vision, torch.zeros_like(g_b), torch.full_like(g_b, self.return_margin))
-        wanted = g_v_smooth > g_b + margin
+        wanted = g_v_smooth > g_b + self.return_margin * (~self.use_vision).to(g_b.dtype)
         if self.use_threshold:
             wanted = wanted & (g_b > g_th)
         self.since_switch.add_(1)
-        held = self.since_switch <= self.hold_len
+        held = self.since_switch <= self._hold()
         if not self.hold_vision:  # a vision phase may end at any step
             held = held & ~self.use_vision
         other = wanted != self.use_vision
@@ -169,22 +166,23 @@ class SwitchRule(nn.Module):
         self.use_vision.copy_(torch.where(switch, wanted, self.use_vision))
         self.streak.copy_(torch.where(switch, torch.zeros_like(self.streak), self.streak))
         self.since_switch.copy_(torch.where(switch, torch.ones_like(self.since_switch), self.since_switch))
-        # the hold of the phase a switch starts: period, times backoff**k for the k-th switch to blind (capped
-        # at 1e6 steps, longer than any episode, so that the power cannot overflow)
-        to_blind = switch & ~wanted
-        k = self.blind_switches.to(torch.float32)  # float32 whatever the estimates' dtype: exact up to 1e6
-        blind_hold = (self.period * torch.pow(torch.full_like(k, self.backoff), k)).clamp(max=1.0e6)
-        blind_hold = blind_hold.round().to(torch.long)
-        self.hold_len.copy_(torch.where(switch, torch.where(to_blind, blind_hold, torch.full_like(self.hold_len,
-                                                                                                  self.period)),
-                                        self.hold_len))
-        self.blind_switches.add_(to_blind.to(torch.long))
+        self.blind_switches.add_((switch & ~wanted).to(torch.long))
         self.g_v.copy_(g_v)
         self.g_b.copy_(g_b)
         self.g_v_smooth.copy_(g_v_smooth)
         self.g_th.copy_(g_th if self.use_threshold else torch.full_like(g_th, float("-inf")))
         self.switched.copy_(switch)
         return self.use_vision.clone()
+
+    def _hold(self) -> torch.Tensor:
+        """Steps the current phase holds: the period, or period * backoff**(k-1) in the phase of the k-th switch
+        to blind (capped at 1e6 steps, longer than any episode, so that the power cannot overflow)."""
+        period = torch.full_like(self.since_switch, self.period)
+        if self.backoff == 1.0:  # the paper's rule
+            return period
+        k = (self.blind_switches - 1).clamp(min=0).to(torch.float32)  # float32 whatever the estimates' dtype
+        blind = (self.period * torch.pow(torch.full_like(k, self.backoff), k)).clamp(max=1.0e6).round().to(torch.long)
+        return torch.where(self.use_vision, period, blind)
 
     @torch.jit.export
     def diagnostics(self) -> Dict[str, torch.Tensor]:
