@@ -156,7 +156,8 @@ class SwitchRule(nn.Module):
         if self.use_threshold:
             wanted = wanted & (g_b > g_th)
         self.since_switch.add_(1)
-        held = self.since_switch <= self._hold()
+        # the paper's rule compares with the period itself: no per-step hold tensor
+        held = self.since_switch <= self.period if self.backoff == 1.0 else self.since_switch <= self._hold()
         if not self.hold_vision:  # a vision phase may end at any step
             held = held & ~self.use_vision
         other = wanted != self.use_vision
@@ -175,11 +176,9 @@ class SwitchRule(nn.Module):
         return self.use_vision.clone()
 
     def _hold(self) -> torch.Tensor:
-        """Steps the current phase holds: the period, or period * backoff**(k-1) in the phase of the k-th switch
-        to blind (capped at 1e6 steps, longer than any episode, so that the power cannot overflow)."""
+        """Steps the current phase holds with backoff > 1: the period, or period * backoff**(k-1) in the phase of
+        the k-th switch to blind (capped at 1e6 steps, longer than any episode, so that the power cannot overflow)."""
         period = torch.full_like(self.since_switch, self.period)
-        if self.backoff == 1.0:  # the paper's rule
-            return period
         k = (self.blind_switches - 1).clamp(min=0).to(torch.float32)  # float32 whatever the estimates' dtype
         blind = (self.period * torch.pow(torch.full_like(k, self.backoff), k)).clamp(max=1.0e6).round().to(torch.long)
         return torch.where(self.use_vision, period, blind)
