@@ -301,7 +301,8 @@ def main(argv: list[str] | None = None) -> Path:
             print(f"resumed at iteration {runner.current_learning_iteration}{how}", flush=True)
         if args.init_from is not None and args.variants:
             src = runner.freeze_from(args.init_from)
-            print(f"return-estimator variants {', '.join(v.label for v in args.variants)} (fresh) on the rollouts of "
+            start = "fresh" if src["variant_init"] == "fresh" else "each from the policy's own estimator"
+            print(f"return-estimator variants {', '.join(v.label for v in args.variants)} ({start}) on the rollouts of "
                   f"{src['path']} ({src['iterations']} iterations), frozen: no policy, critic or velocity-estimator "
                   f"update; variant files in {run_dir / 'variants'}", flush=True)
         elif args.init_from is not None:

@@ -111,6 +111,24 @@ def test_variants_train_on_the_frozen_policy_and_export_policy_checkpoints(sourc
     assert resumed["meta"]["estimators_of"]["path"] == str(sources["vision"])
 
 
+def test_variants_may_start_as_the_policys_own_estimator(sources, tmp_path, capsys):
+    """variant_init=source: each variant is a copy of the source's estimator (weights and normaliser) that
+    then learns on; RE(5) has no complete window after one 4-step rollout, so only its normaliser moved."""
+    run = tmp_path / "warm"
+    last = train.main([*COMMON, "--policy", "vision", "--estimators-only", "5", "--init-from", str(sources["vision"]),
+                       "--max-iterations", "1", "--run-dir", str(run), "--set", "train.estimators.variant_init=source"])
+    assert "return-estimator variants RE(5) (each from the policy's own estimator)" in capsys.readouterr().out
+    src, ckpt = load_checkpoint(sources["vision"])["return_estimator_state_dict"], load_checkpoint(last)
+    variant = ckpt["variant_estimator_state_dicts"][0]
+    assert not ckpt["variant_optimizer_state_dicts"][0]["state"]  # no Adam step yet
+    for key, value in src.items():
+        if key.startswith("mlp."):
+            assert torch.equal(variant[key], value), key
+    # the normaliser carries on from the source's count: one more rollout of 8 robots x 4 steps
+    assert int(variant["normalizer.count"]) == int(src["normalizer.count"]) + 8 * STEPS
+    assert ckpt["meta"]["estimators_of"]["variant_init"] == "source"
+
+
 def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(sources, tmp_path):
     for policy in ("vision", "blind"):
         train.main([*COMMON, "--policy", policy, "--estimators-only", "2,mc", "--init-from", str(sources[policy]),
@@ -139,12 +157,14 @@ def test_variant_pairs_compose_with_each_variants_period_and_the_source_guard(so
     (["--init-from", "{vision}", "--terrain", "flat"], "was trained with --terrain parkour"),
     (["--resume", "{vision}"], "a policy-training checkpoint; start the variants' run with --init-from"),
     (["--init-from", "{vision}", "--set", "train.estimators.lam=2"], "--set train.estimators.lam=2: "),
+    (["--init-from", "{vision}", "--set", "train.estimators.variant_init=warm"],
+     "variant_init: 'warm' is not one of ['fresh', 'source']"),
     (["--init-from", "{vision}", "--set", "train.nonsense=1"], "^--set train.nonsense=1: unknown key 'train.nonsense'"),
 ])
 def test_bad_estimator_runs_are_refused_before_any_work(sources, tmp_path, extra, message):
     args = [*COMMON, "--policy", "vision", "--estimators-only", "1,5", "--max-iterations", "1",
             "--run-dir", str(tmp_path / "x")] + [a.format(**{k: str(v) for k, v in sources.items()}) for a in extra]
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
         train.main(args)
     assert not (tmp_path / "x").exists()
 

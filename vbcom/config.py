@@ -94,6 +94,7 @@ class EstimatorCfg:
     return_learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0
     num_learning_epochs: int = 2  # passes over the rollout per update (minibatches as PPO's; cfg/train/base.yaml)
+    variant_init: Literal["fresh", "source"] = "fresh"  # train.py --estimators-only: see cfg/train/base.yaml
 
     def __post_init__(self) -> None:
         if self.num_learning_epochs < 1:

@@ -1,8 +1,9 @@
 """`EstimatorRunner`: VBComRunner driving EstimatorOnlyPPO (train.py --estimators-only; vbcom.estimator_variants).
 
 Starts from a trained policy (`freeze_from`: the same robot and policy type; actor, critic, their
-normalisers, the policy's own return estimator and the env's curriculum state are loaded, the variants'
-estimators stay fresh) or resumes its own run (`load`). Each checkpoint it writes is the run's full state
+normalisers, the policy's own return estimator and the env's curriculum state are loaded; the variants'
+estimators stay fresh, or with train.estimators.variant_init=source start as copies of the policy's own
+estimator and its normaliser, to fine-tune it) or resumes its own run (`load`). Each checkpoint it writes is the run's full state
 (model_N.pt, resumable: the variants' networks and optimisers included) plus one policy checkpoint per
 variant, `<run dir>/variants/<slug>.pt`, overwritten at every save: the frozen policy with the variant's
 estimator, its config's train.estimators set to the variant's target and period, its `iter` the policy's
@@ -43,7 +44,13 @@ class EstimatorRunner(VBComRunner):
         check_kind(ckpt, self.meta["robot"], self.meta["policy_type"], path)
         self.init_from(path)
         self.meta.pop("init_from", None)  # not a fine-tune: the policy is the source itself
+        variant_init = self.resolved["train"]["estimators"]["variant_init"]
+        if variant_init == "source":  # every variant starts as the policy's own estimator (weights, normaliser)
+            state = self.alg.return_estimator.state_dict()
+            for estimator in self.alg.variant_estimators:
+                estimator.load_state_dict(state)
         self.meta[SOURCE_META] = {"path": str(path), "iterations": int(ckpt["iter"]), "blob": blob_id(path),
+                                  "variant_init": variant_init,
                                   **({"guard": ckpt["meta"]["guard"]} if ckpt["meta"].get("guard") else {})}
         return self.meta[SOURCE_META]
 

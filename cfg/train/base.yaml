@@ -85,6 +85,12 @@ estimators:
   # 100 with 2 passes as with 5 passes by iteration 50 (0.004), the return-estimator loss 0.018 vs 0.010;
   # the estimators then cost 0.9 s instead of ~2.0 s of a bf16 update (1 thread).
   num_learning_epochs: 2
+  # train.py --estimators-only: where each variant's estimator starts. fresh: new weights and normaliser,
+  # the Table II protocol (each variant learns its own target from scratch). source: a copy of the frozen
+  # policy's own estimator and its normaliser (fresh optimiser), to fine-tune it, e.g. on handover rollouts
+  # (train.handover.partner), where fresh estimators had not caught up in 4.9 M samples (training log,
+  # thirty-second session).
+  variant_init: fresh
 
 symmetry:
   # Left-right mirror symmetry (rsl-rl's symmetry extension, vbcom/symmetry.py; the maps of every observation
