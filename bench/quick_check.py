@@ -116,6 +116,10 @@ def figures(results_csv: Path) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {}
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
+        if all(r["noise"] == "none" for r in mine):  # Blind: no map to disturb, one figure for every column
+            blind = sum(float(r["goals_completed"]) for r in mine) / len(mine)
+            out[method] = [blind] * len(FIGURES)
+            continue
         values = []
         for _, noise, level in FIGURES:
             # every noise type's level-0 batch sees the same clean map: the clean figure is the first type's

@@ -41,6 +41,17 @@ def test_figures_are_the_clean_forward_and_floating_means_per_method(tmp_path):
     assert got == {"VB-Com": [35.0, 30.0, 15.0], "Vision": [20.0, 10.0, 0.0]}
 
 
+def test_blind_has_one_figure_for_every_column(tmp_path):
+    """play.py writes Blind's rows with noise 'none' and no level (it sees no map): the quick check gives its
+    mean over terrains and repeats to every column instead of failing on the empty level."""
+    rows = [("VB-Com", "gap", "forward", 0.0, 0, 50.0), ("VB-Com", "gap", "forward", 1.0, 0, 40.0),
+            ("VB-Com", "gap", "floating", 1.0, 0, 30.0),
+            ("Blind", "gap", "none", "", 0, 10.0), ("Blind", "gap", "none", "", 1, 20.0),
+            ("Blind", "hurdle", "none", "", 0, 80.0), ("Blind", "hurdle", "none", "", 1, 90.0)]
+    got = quick_check.figures(_write(tmp_path / "results.csv", rows))
+    assert got == {"VB-Com": [50.0, 40.0, 30.0], "Blind": [50.0, 50.0, 50.0]}  # (10 + 20 + 80 + 90) / 4
+
+
 def test_a_missing_setting_is_one_clear_error(tmp_path):
     rows = [("VB-Com", "gap", "forward", 0.0, 0, 50.0), ("VB-Com", "gap", "forward", 1.0, 0, 40.0)]
     with pytest.raises(SystemExit, match="no VB-Com rows at floating noise, level 1.0"):
