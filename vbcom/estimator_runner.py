@@ -1,12 +1,12 @@
 """`EstimatorRunner`: VBComRunner driving EstimatorOnlyPPO (train.py --estimators-only; vbcom.estimator_variants).
 
-Starts from a trained policy (`freeze_from`: the same robot and policy type; actor, critic, their
-normalisers, the policy's own return estimator and the env's curriculum state are loaded; the variants'
-estimators stay fresh, or with train.estimators.variant_init=source start as copies of the policy's own
-estimator and its normaliser, to fine-tune it) or resumes its own run (`load`). Each checkpoint it writes
-is the run's full state (model_N.pt, resumable: the variants' networks and optimisers included) plus one
-policy checkpoint per variant, `<run dir>/variants/<slug>.pt`, overwritten at every save: the frozen policy
-with the variant's estimator, its config's train.estimators set to the variant's target and period, its `iter` the policy's
+Starts from a trained policy (`freeze_from`: the same robot and policy type; actor, critic, their normalisers,
+the policy's own return estimator and the env's curriculum state are loaded; the variants' estimators stay
+fresh, or with train.estimators.variant_init=source start as copies of the policy's own estimator and its
+normaliser, to fine-tune it) or resumes its own run (`load`). Each checkpoint it writes is the run's full
+state (model_N.pt, resumable: the variants' networks and optimisers included) plus one policy checkpoint per
+variant, `<run dir>/variants/<slug>.pt`, overwritten at every save: the frozen policy with the variant's
+estimator, its config's train.estimators set to the variant's target and period, its `iter` the policy's
 training iterations, its meta naming the source and the estimator's iterations, and the source's calibrated
 joint-speed guard (the vision policy did not change, so neither did its joint speeds).
 """
