@@ -12,7 +12,9 @@ setting), and per step the pelvis height over the course floor and whether a gap
 base (`ParkourEnv.near_feature`). A crossing is a run of such steps; it ends in a fall when the episode
 fails before FALL_WINDOW steps after it. Prints, per level (the terrain row nearest it, as play.py): the gap widths of that row, crossings,
 the share survived, the pelvis while walking (median and 5th percentile of the steps away from gaps) and
-the lowest pelvis of each survived crossing (median and 10th percentile). Not a test: prints figures.
+the lowest pelvis of each survived crossing (median and 10th percentile), and the longest airborne stretch
+(steps on which no foot touched the ground) of each survived crossing next to the airborne stretches of
+the gait away from gaps: a leap shows as a crossing's stretch longer than the gait's. Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -31,27 +33,39 @@ sys.path.insert(0, str(REPO_ROOT))
 import play  # noqa: E402
 import vbcom.evaluation.runner as runner  # noqa: E402
 from envs.terrain.config import TerrainCfg  # noqa: E402
+from envs.rewards.air_time import feet_in_contact  # noqa: E402
 from envs.terrain.curriculum import nearest_row  # noqa: E402
 
 FALL_WINDOW = 25  # steps (0.5 s) after a crossing in which a failure still counts as the crossing's
 POLICIES = ("vision", "blind")
 
 
+def run_lengths(mask: np.ndarray) -> list[int]:
+    """Lengths of the runs of consecutive True values of a 1-D bool array."""
+    padded = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(padded[1:] != padded[:-1])
+    return (edges[1::2] - edges[::2]).tolist()
+
+
 def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: np.ndarray,
-              window: int = FALL_WINDOW) -> tuple[list[float], list[float], np.ndarray]:
-    """(S, N) per-step pelvis height, at-gap flag, done and failed flags of one episode per robot (column).
-    Returns the lowest pelvis height of every survived crossing, of every crossing followed by a fall, and
-    the heights of the steps away from gaps. A robot's episode ends at its first done step (that step's
-    height is the next episode's, so it is left out); a crossing falls when the episode fails at a step in
-    [start, end + window)."""
+              flight: np.ndarray | None = None, window: int = FALL_WINDOW) -> dict:
+    """(S, N) per-step pelvis height, at-gap flag, done and failed flags of one episode per robot (column),
+    and optionally whether no foot touched the ground at the step (`flight`). Returns the lowest pelvis
+    height of every survived crossing ("survived") and of every crossing followed by a fall ("fell"), the
+    heights of the steps away from gaps ("walking"), and with `flight`: per survived crossing its longest
+    airborne stretch in steps ("survived_flight", 0 without one) and the lengths of the airborne stretches
+    that lie wholly away from gaps ("walking_flight"). A robot's episode ends at its first done step (that step's state is the next
+    episode's, so it is left out); a crossing falls when the episode fails at a step in [start, end + window)."""
     steps, robots = height.shape
-    survived, fell, walking = [], [], []
+    survived, fell, walking, survived_flight, walking_flight = [], [], [], [], []
     for n in range(robots):
         ends = np.nonzero(done[:, n])[0]
         last = int(ends[0]) if len(ends) else steps  # first step not of this episode's state
         fail_step = int(ends[0]) if len(ends) and failed[ends[0], n] else None
         h, g = height[:last, n], at_gap[:last, n]
         walking.append(h[~g])
+        if flight is not None:
+            walking_flight += run_lengths(flight[:last, n] & ~g)
         s = 0
         while s < last:
             if not g[s]:
@@ -61,13 +75,22 @@ def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: 
             while e < last and g[e]:
                 e += 1
             low = float(h[s:e].min())
-            (fell if fail_step is not None and s <= fail_step < e + window else survived).append(low)
+            if fail_step is not None and s <= fail_step < e + window:
+                fell.append(low)
+            else:
+                survived.append(low)
+                if flight is not None:
+                    survived_flight.append(max(run_lengths(flight[s:e, n]), default=0))
             s = e
-    return survived, fell, np.concatenate(walking) if walking else np.zeros(0)
+    out = {"survived": survived, "fell": fell, "walking": np.concatenate(walking) if walking else np.zeros(0)}
+    if flight is not None:
+        out["survived_flight"], out["walking_flight"] = survived_flight, walking_flight
+    return out
 
 
 class GapProbe(runner.StepProbe):
-    """The evaluation's step probe plus the pelvis height and the at-gap flag of every step."""
+    """The evaluation's step probe plus the pelvis height, the at-gap flag and the flight flag (no foot in
+    contact, by the env's own contact test of the feet_air_time reward) of every step."""
     log: list = []
     row_levels = None  # the terrain's TL per row, for the row the evaluation used
 
@@ -78,8 +101,12 @@ class GapProbe(runner.StepProbe):
 
     def after(self, rewards, dones, extras) -> dict:
         out = super().after(rewards, dones, extras)
-        GapProbe.log.append((self.env.base_height_over_floor.cpu().numpy().copy(), self.at_gap,
-                             out["done"].cpu().numpy(), out["failed"].cpu().numpy()))
+        env = self.env
+        contact = feet_in_contact(env.contact_forces[:, env._feet_in_collision],
+                                  env.cfg.rewards.feet_contact_force_threshold)
+        GapProbe.log.append((env.base_height_over_floor.cpu().numpy().copy(), self.at_gap,
+                             out["done"].cpu().numpy(), out["failed"].cpu().numpy(),
+                             (~contact.bool().any(dim=1)).cpu().numpy()))
         return out
 
 
@@ -98,10 +125,15 @@ def measure(policy: str, checkpoint: str | None, level: float, episodes: int, th
                 play.main(argv)
         finally:
             runner.StepProbe = saved
-    height, at_gap, done, failed = (np.stack(column) for column in zip(*GapProbe.log))
-    survived, fell, walking = crossings(height, at_gap, done, failed)
-    row_tl = float(GapProbe.row_levels[nearest_row(GapProbe.row_levels, level)])
-    return {"survived": survived, "fell": fell, "walking": walking, "row_tl": row_tl}
+    height, at_gap, done, failed, flight = (np.stack(column) for column in zip(*GapProbe.log))
+    result = crossings(height, at_gap, done, failed, flight)
+    result["row_tl"] = float(GapProbe.row_levels[nearest_row(GapProbe.row_levels, level)])
+    return result
+
+
+def _spread(values: list[int]) -> str:
+    """'median / 90th percentile' of a list of step counts, '-' when empty."""
+    return f"{np.median(values):.0f} / {np.percentile(values, 90):.0f}" if len(values) else "-"
 
 
 def main(argv=None) -> None:
@@ -121,8 +153,9 @@ def main(argv=None) -> None:
     print(f"# gap crossings: {args.policy} {args.checkpoint or '(shipped)'}, {args.episodes} episodes per level, "
           f"clean map; pelvis height over the course floor, m")
     print("| TL | gap width (m) | crossings | survived (%) | pelvis walking, median / 5th pct | "
-          "lowest pelvis of a survived crossing, median / 10th pct |")
-    print("|---|---|---|---|---|---|")
+          "lowest pelvis of a survived crossing, median / 10th pct | longest airborne stretch of a survived crossing, "
+          "median / 90th pct (steps) | airborne stretches away from gaps, median / 90th pct (steps) |")
+    print("|---|---|---|---|---|---|---|---|")
     width = TerrainCfg().gap.width
     for level in levels:
         r = measure(args.policy, args.checkpoint, level, args.episodes, args.threads)
@@ -133,8 +166,8 @@ def main(argv=None) -> None:
         tl = r["row_tl"]  # the evaluation's gaps are the paper's, TerrainCfg's defaults, at the row used
         low_w, high_w = (a + b * tl for a, b in (width.low, width.high))
         print(f"| {tl:.2f} | {low_w:.2f}-{high_w:.2f} | {n} | "
-              f"{100.0 * len(low) / max(n, 1):.1f} | {np.median(walk):.3f} / {np.percentile(walk, 5):.3f} | {lows} |",
-              flush=True)
+              f"{100.0 * len(low) / max(n, 1):.1f} | {np.median(walk):.3f} / {np.percentile(walk, 5):.3f} | {lows} | "
+              f"{_spread(r['survived_flight'])} | {_spread(r['walking_flight'])} |", flush=True)
 
 
 if __name__ == "__main__":
