@@ -10,11 +10,12 @@ measures whether the policy lowers its pelvis where it crosses: the policy alone
 courses of each level (clean map, the evaluation's command and settings: `play.py --cfg` with one
 setting), and per step the pelvis height over the course floor and whether a gap lies within 0.5 m of the
 base (`ParkourEnv.near_feature`). A crossing is a run of such steps; it ends in a fall when the episode
-fails before FALL_WINDOW steps after it. Prints, per level (the terrain row nearest it, as play.py): the gap widths of that row, crossings,
-the share survived, the pelvis while walking (median and 5th percentile of the steps away from gaps) and
-the lowest pelvis of each survived crossing (median and 10th percentile), and the longest airborne stretch
-(steps on which no foot touched the ground) of each survived crossing next to the airborne stretches of
-the gait away from gaps: a leap shows as a crossing's stretch longer than the gait's. Not a test: prints figures.
+fails before FALL_WINDOW steps after it. Prints, per level (the terrain row nearest it, as play.py): the
+gap widths of that row, crossings, the share survived, the pelvis while walking (median and 5th percentile
+of the steps away from gaps), the lowest pelvis of each survived crossing (median and 10th percentile), and
+the longest airborne stretch (steps on which no foot touched the ground) of each survived crossing next to
+the airborne stretches of the gait away from gaps: a leap shows as a crossing's stretch longer than the
+gait's. Not a test: prints figures.
 """
 from __future__ import annotations
 
@@ -53,9 +54,10 @@ def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: 
     and optionally whether no foot touched the ground at the step (`flight`). Returns the lowest pelvis
     height of every survived crossing ("survived") and of every crossing followed by a fall ("fell"), the
     heights of the steps away from gaps ("walking"), and with `flight`: per survived crossing its longest
-    airborne stretch in steps ("survived_flight", 0 without one) and the lengths of the airborne stretches
-    that lie wholly away from gaps ("walking_flight"). A robot's episode ends at its first done step (that step's state is the next
-    episode's, so it is left out); a crossing falls when the episode fails at a step in [start, end + window)."""
+    airborne stretch in steps ("survived_flight", 0 without one) and the lengths of the airborne stretches of
+    the steps away from gaps, cut where a crossing begins or ends ("walking_flight"). A robot's episode ends
+    at its first done step (that step's state is the next episode's, so it is left out); a crossing falls
+    when the episode fails at a step in [start, end + window)."""
     steps, robots = height.shape
     survived, fell, walking, survived_flight, walking_flight = [], [], [], [], []
     for n in range(robots):
