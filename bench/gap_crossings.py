@@ -34,18 +34,22 @@ sys.path.insert(0, str(REPO_ROOT))
 import play  # noqa: E402
 import vbcom.evaluation.runner as runner  # noqa: E402
 from envs.terrain.config import TerrainCfg  # noqa: E402
-from envs.rewards.air_time import feet_in_contact  # noqa: E402
 from envs.terrain.curriculum import nearest_row  # noqa: E402
 
 FALL_WINDOW = 25  # steps (0.5 s) after a crossing in which a failure still counts as the crossing's
 POLICIES = ("vision", "blind")
 
 
-def run_lengths(mask: np.ndarray) -> list[int]:
-    """Lengths of the runs of consecutive True values of a 1-D bool array."""
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) of each run of consecutive True values of a 1-D bool array, end exclusive."""
     padded = np.concatenate([[False], np.asarray(mask, bool), [False]])
     edges = np.flatnonzero(padded[1:] != padded[:-1])
-    return (edges[1::2] - edges[::2]).tolist()
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def run_lengths(mask: np.ndarray) -> list[int]:
+    """Lengths of the runs of consecutive True values of a 1-D bool array."""
+    return [end - start for start, end in runs(mask)]
 
 
 def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: np.ndarray,
@@ -68,14 +72,7 @@ def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: 
         walking.append(h[~g])
         if flight is not None:
             walking_flight += run_lengths(flight[:last, n] & ~g)
-        s = 0
-        while s < last:
-            if not g[s]:
-                s += 1
-                continue
-            e = s
-            while e < last and g[e]:
-                e += 1
+        for s, e in runs(g):
             low = float(h[s:e].min())
             if fail_step is not None and s <= fail_step < e + window:
                 fell.append(low)
@@ -83,7 +80,6 @@ def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: 
                 survived.append(low)
                 if flight is not None:
                     survived_flight.append(max(run_lengths(flight[s:e, n]), default=0))
-            s = e
     out = {"survived": survived, "fell": fell, "walking": np.concatenate(walking) if walking else np.zeros(0)}
     if flight is not None:
         out["survived_flight"], out["walking_flight"] = survived_flight, walking_flight
@@ -91,24 +87,26 @@ def crossings(height: np.ndarray, at_gap: np.ndarray, done: np.ndarray, failed: 
 
 
 class GapProbe(runner.StepProbe):
-    """The evaluation's step probe plus the pelvis height, the at-gap flag and the flight flag (no foot in
-    contact, by the env's own contact test of the feet_air_time reward) of every step."""
+    """The evaluation's step probe plus the pelvis height, the at-gap flag and the flight flag of every step:
+    no foot in contact by the env's own feet_air_time bookkeeping (`env.air_time.last_contact`, this step's
+    contacts; a done robot's is reset, but its done step is not of its episode, `crossings`)."""
     log: list = []
     row_levels = None  # the terrain's TL per row, for the row the evaluation used
 
+    def __init__(self, env, features: bool = False):
+        super().__init__(env, features)
+        GapProbe.row_levels = env.terrain.levels
+
     def before(self) -> None:
         super().before()
-        GapProbe.row_levels = self.env.terrain.levels
         self.at_gap = self.env.near_feature().cpu().numpy()
 
     def after(self, rewards, dones, extras) -> dict:
         out = super().after(rewards, dones, extras)
         env = self.env
-        contact = feet_in_contact(env.contact_forces[:, env._feet_in_collision],
-                                  env.cfg.rewards.feet_contact_force_threshold)
         GapProbe.log.append((env.base_height_over_floor.cpu().numpy().copy(), self.at_gap,
                              out["done"].cpu().numpy(), out["failed"].cpu().numpy(),
-                             (~contact.bool().any(dim=1)).cpu().numpy()))
+                             (~env.air_time.last_contact.any(dim=1)).cpu().numpy()))
         return out
 
 

@@ -41,9 +41,10 @@ def test_a_failure_later_than_the_window_after_the_crossing_is_not_the_crossings
     assert gap_crossings.crossings(*_traces(), window=2)["fell"] == pytest.approx([0.70])  # failure at 4 < 3 + 2
 
 
-def test_run_lengths_count_consecutive_true_values():
+def test_runs_and_run_lengths_find_the_consecutive_true_values():
     assert gap_crossings.run_lengths(np.array([1, 1, 0, 1, 0, 0, 1, 1, 1], bool)) == [2, 1, 3]
     assert gap_crossings.run_lengths(np.zeros(4, bool)) == []
+    assert gap_crossings.runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
 
 
 def test_flight_gives_each_survived_crossing_its_longest_airborne_stretch_and_the_gaits_stretches():
