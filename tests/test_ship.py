@@ -367,6 +367,20 @@ def test_a_resumed_card_without_a_stored_curve_counts_its_totals(runs):
     assert set(scalars["fps"]) == {1} and card["resumed_from"]["curve_stored"] is False
 
 
+def test_a_resumed_card_names_a_machine_once_per_stretch():
+    """A resume on the machine that trained the last stretch adds no stretch; another machine does."""
+    from vbcom.card_lineage import merge_resumed
+
+    prior = {"iterations": 9, "samples": 10, "logged_iterations": 9, "wall_clock_hours": 1.0, "log_dirs": [],
+             "machine": "old machine until iteration 5, then new machine", "terrain_level_max": None}
+    own = {"samples": 1, "logged_iterations": 1, "wall_clock_hours": 0.1, "log_dirs": ["r"],
+           "machine": "new machine", "terrain_level_max": 0.5}
+    assert merge_resumed(prior, own)["machine"] == "old machine until iteration 5, then new machine"
+    own["machine"] = "third machine"
+    assert merge_resumed(prior, own)["machine"] == (
+        "old machine until iteration 5, then new machine until iteration 9, then third machine")
+
+
 def test_pack_curve_averages_bins_of_equal_width():
     from vbcom.card_lineage import pack_curve, unpack_curve
 

@@ -60,8 +60,10 @@ def merge_resumed(prior: dict, own: dict) -> dict:
     card["logged_iterations"] = prior["logged_iterations"] + own["logged_iterations"]
     card["wall_clock_hours"] = _sum(prior.get("wall_clock_hours"), own.get("wall_clock_hours"))
     card["log_dirs"] = list(prior.get("log_dirs", [])) + [d for d in own["log_dirs"] if d not in prior.get("log_dirs", [])]
-    if prior.get("machine") and prior["machine"] != own["machine"]:
-        card["machine"] = f"{prior['machine']} until iteration {prior['iterations']}, then {own['machine']}"
+    if prior.get("machine"):  # the stretch before stays named; a new one only where the machine changed
+        last_stretch = prior["machine"].rsplit(", then ", 1)[-1]
+        card["machine"] = prior["machine"] if last_stretch == own["machine"] else \
+            f"{prior['machine']} until iteration {prior['iterations']}, then {own['machine']}"
     if prior.get("terrain_level_max") is not None:
         card["terrain_level_max"] = max(prior["terrain_level_max"], own["terrain_level_max"] or 0.0)
     if prior.get("history"):
